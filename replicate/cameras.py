@@ -1,0 +1,96 @@
+"""Central camera models: the unified model (SPEC 6), with the perspective camera as xi_m = 0.
+
+Geyer and Daniilidis' unified model projects a point first onto the unit sphere, then
+perspectively from a centre at distance ``xi_m`` behind the sphere's centre:
+
+    x = X / (Z + xi_m |P|),  y = Y / (Z + xi_m |P|),  u = fu x + u0,  v = fv y + v0.
+
+With ``xi_m = 0`` this is the pinhole model, and lifting a pixel gives ``m / |m|`` with
+``m = (x, y, 1)`` (SPEC 2). Pixel coordinates follow OpenCV: the centre of the top-left
+pixel is (0, 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from replicate.geometry import Array
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Intrinsics of a central camera: focal lengths and principal point (px), image size,
+    and the mirror parameter ``xi_m`` of the unified model (0 for a perspective camera)."""
+
+    fu: float
+    fv: float
+    u0: float
+    v0: float
+    width: int
+    height: int
+    xi_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.fu <= 0 or self.fv <= 0:
+            raise ValueError("camera: focal lengths fu and fv must be positive")
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError("camera: width and height must be positive pixel counts")
+        if self.xi_m < 0:
+            raise ValueError("camera: xi_m must be >= 0 (0 is a perspective camera)")
+
+    @property
+    def kind(self) -> str:
+        """'perspective' or 'unified'."""
+        return "perspective" if self.xi_m == 0 else "unified"
+
+    @property
+    def K(self) -> Array:
+        """The 3x3 matrix of the linear part, pixels from normalised coordinates."""
+        return np.array([[self.fu, 0, self.u0], [0, self.fv, self.v0], [0, 0, 1.0]])
+
+    def projectable(self, P_c: ArrayLike) -> Array:
+        """Whether points (..., 3) in the camera frame have an image: Z + xi_m |P| > 0."""
+        P_c = np.asarray(P_c, dtype=float)
+        return P_c[..., 2] + self.xi_m * np.linalg.norm(P_c, axis=-1) > 0
+
+    def project(self, P_c: ArrayLike) -> Array:
+        """Pixels (..., 2) of points (..., 3) in the camera frame (SPEC 6). Points with no
+        image (see ``projectable``) give non-finite or meaningless pixels."""
+        P_c = np.asarray(P_c, dtype=float)
+        denom = P_c[..., 2] + self.xi_m * np.linalg.norm(P_c, axis=-1)
+        x = P_c[..., 0] / denom
+        y = P_c[..., 1] / denom
+        return np.stack([self.fu * x + self.u0, self.fv * y + self.v0], axis=-1)
+
+    def lift(self, uv: ArrayLike) -> Array:
+        """Unit vectors p_s (..., 3) on the sphere of pixels (..., 2) (SPEC 6):
+        ``eta = (xi_m + sqrt(1 + (1 - xi_m^2) r2)) / (1 + r2)``, ``p_s = (eta x, eta y, eta - xi_m)``.
+        """
+        uv = np.asarray(uv, dtype=float)
+        x = (uv[..., 0] - self.u0) / self.fu
+        y = (uv[..., 1] - self.v0) / self.fv
+        r2 = x * x + y * y
+        eta = (self.xi_m + np.sqrt(1.0 + (1.0 - self.xi_m**2) * r2)) / (1.0 + r2)
+        return np.stack([eta * x, eta * y, eta - self.xi_m], axis=-1)
+
+    def liftable(self, uv: ArrayLike) -> Array:
+        """Whether pixels lie in the domain of ``lift``: r2 <= 1 / (xi_m^2 - 1) when xi_m > 1."""
+        uv = np.asarray(uv, dtype=float)
+        r2 = ((uv[..., 0] - self.u0) / self.fu) ** 2 + ((uv[..., 1] - self.v0) / self.fv) ** 2
+        if self.xi_m <= 1.0:
+            return np.ones(r2.shape, dtype=bool)
+        return r2 <= 1.0 / (self.xi_m**2 - 1.0)
+
+    def in_image(self, uv: ArrayLike, margin: float = 0.0) -> Array:
+        """Whether pixels (..., 2) lie inside the image, at least ``margin`` px from its border
+        (the image spans [-0.5, width - 0.5] x [-0.5, height - 0.5])."""
+        uv = np.asarray(uv, dtype=float)
+        return (
+            (uv[..., 0] >= margin - 0.5)
+            & (uv[..., 0] <= self.width - 0.5 - margin)
+            & (uv[..., 1] >= margin - 0.5)
+            & (uv[..., 1] <= self.height - 0.5 - margin)
+        )

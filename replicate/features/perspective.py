@@ -1,0 +1,44 @@
+"""The classical set s_pp: perspective coordinates of three points (paper eq. 21)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from replicate.features.base import FeatureSet
+from replicate.geometry import Array
+
+
+@dataclass(frozen=True)
+class ImagePoint:
+    """Normalised perspective coordinates (x, y) = (X/Z, Y/Z) of point ``i``, like ViSP's
+    vpFeaturePoint, with the interaction matrix of eq. (21):
+
+        [ -1/Z   0    x/Z   x y      -(1+x^2)   y ]
+        [  0   -1/Z   y/Z   1+y^2    -x y      -x ]
+    """
+
+    i: int
+    dim: int = 2
+
+    def value(self, p_s: Array) -> Array:
+        p = p_s[..., self.i, :]
+        return p[..., :2] / p[..., 2:3]
+
+    def interaction(self, p_s: Array, ranges: Array) -> Array:
+        p = p_s[..., self.i, :]
+        x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+        inv_Z = 1.0 / (ranges[..., self.i] * p[..., 2])
+        zero = np.zeros_like(x)
+        row_x = [-inv_Z, zero, x * inv_Z, x * y, -(1 + x * x), y]
+        row_y = [zero, -inv_Z, y * inv_Z, 1 + y * y, -x * y, -x]
+        return np.stack([np.stack(row_x, -1), np.stack(row_y, -1)], axis=-2)
+
+
+def perspective_set(p_star: Array) -> FeatureSet:
+    """s_pp = (x0, y0, x1, y1, x2, y2) with its desired value at the unit vectors p_star."""
+    features = tuple(ImagePoint(i) for i in range(3))
+    s_star = np.concatenate([f.value(p_star) for f in features], axis=-1)
+    labels = ("x0", "y0", "x1", "y1", "x2", "y2")
+    return FeatureSet("pp", features, s_star, labels)
