@@ -1,4 +1,5 @@
-"""Replicator of Tatsambon Fomena, Tahri and Chaumette, T-RO 2011: visual servoing from three points."""
+"""Replicator of Tatsambon Fomena, Tahri and Chaumette (T-RO 2011): visual servoing from
+three points."""
 
 from importlib.metadata import PackageNotFoundError, version
 

@@ -67,7 +67,8 @@ class CameraModel:
 
     def lift(self, uv: ArrayLike) -> Array:
         """Unit vectors p_s (..., 3) on the sphere of pixels (..., 2) (SPEC 6):
-        ``eta = (xi_m + sqrt(1 + (1 - xi_m^2) r2)) / (1 + r2)``, ``p_s = (eta x, eta y, eta - xi_m)``.
+
+        eta = (xi_m + sqrt(1 + (1 - xi_m^2) r2)) / (1 + r2),  p_s = (eta x, eta y, eta - xi_m).
         """
         uv = np.asarray(uv, dtype=float)
         x = (uv[..., 0] - self.u0) / self.fu

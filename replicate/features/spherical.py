@@ -14,7 +14,7 @@ from replicate.geometry import Array, skew, theta_u
 class Distance:
     """d_ij = |p_is - p_js|, invariant to camera rotation (eq. 1), with (eq. 4-5)
 
-        L_dij = [ (1/d_ij) (p_is^T G(p_js) / |P_j| + p_js^T G(p_is) / |P_i|),  0 0 0 ].
+    L_dij = [ (1/d_ij) (p_is^T G(p_js) / |P_j| + p_js^T G(p_is) / |P_i|),  0 0 0 ].
     """
 
     i: int

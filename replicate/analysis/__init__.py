@@ -1,0 +1,1 @@
+"""Reading and analysing MCAP logs of runs."""

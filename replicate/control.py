@@ -1,0 +1,87 @@
+"""The control law v_c = -lambda Lhat^-1 (s - s*) (paper eq. 19) and the choices of Lhat.
+
+``Lhat`` is built from the current or the desired measurement and from range estimates
+|Phat_i| (SPEC 5):
+
+- depths ``true``: the true ranges (the paper's simulations);
+- depths ``scaled``: ``Phat_iz = a_i P_iz``, hence ``|Phat_i| = a_i |P_i|`` (A3, A7);
+- depths ``desired``: ``Phat_iz = P*_z`` from the desired image (the perspective robot
+  runs), ``|Phat_i| = |Phat_iz| rho_i`` with ``rho_i = sqrt(x_i^2 + y_i^2 + 1) = 1/|p_isz|``
+  (eq. 25);
+
+and the matrix is the ``current`` one L(s, Phat), the ``desired`` one L(s*, P*) (the
+fish-eye robot run), or their ``mean`` (L + L*)/2, as ViSP's vpServo::MEAN offers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from replicate.features import FeatureSet
+from replicate.geometry import Array
+
+MATRICES = ("current", "desired", "mean")
+DEPTHS = ("true", "scaled", "desired")
+
+
+def thales_depth(p_star: Array, side: float, i: int = 0, j: int = 1) -> float:
+    """Depth of a target parallel to the image plane from the desired image (SPEC 5):
+    ``P*_z = |P_j - P_i| / (rho_i |p*_js - p*_is|)``, with the known size ``side`` = |P_j - P_i|.
+    Exact when the two points are equally far from the optical axis (rho_i = rho_j)."""
+    rho_i = 1.0 / abs(p_star[i, 2])
+    return side / (rho_i * float(np.linalg.norm(p_star[j] - p_star[i])))
+
+
+@dataclass(frozen=True)
+class DepthModel:
+    """How the controller estimates the ranges |P_i| it puts into Lhat."""
+
+    kind: str  # one of DEPTHS
+    scale: Array  # a_i, used by "scaled"
+    desired_depth: float  # P*_z, used by "desired"
+
+    def ranges(self, p_s: Array, true_ranges: Array) -> Array:
+        """|Phat_i| for unit vectors p_s (..., n, 3) and the true ranges (..., n)."""
+        if self.kind == "true":
+            return true_ranges
+        if self.kind == "scaled":
+            return self.scale * true_ranges
+        return self.desired_depth / np.abs(p_s[..., 2])
+
+
+@dataclass(frozen=True)
+class ControlLaw:
+    """v_c = -gain Lhat^-1 e with Lhat chosen by ``matrix`` (one of MATRICES)."""
+
+    features: FeatureSet
+    gain: float
+    matrix: str
+    depths: DepthModel
+    L_star: Array  # L(s*, P*hat), the desired matrix
+
+    def Lhat(self, p_s: Array, true_ranges: Array) -> Array:
+        """The matrix the controller inverts at the current measurement."""
+        if self.matrix == "desired":
+            return self.L_star
+        L = self.features.interaction(p_s, self.depths.ranges(p_s, true_ranges))
+        return L if self.matrix == "current" else 0.5 * (L + self.L_star)
+
+    def velocity(self, Lhat: Array, e: Array) -> Array:
+        """v_c = -lambda Lhat^-1 e (eq. 19); with s_sp this is eq. (20) through the
+        block-triangular inverse: v = -lambda L_v^-1 e_t, w = L_wv v + lambda xi."""
+        return -self.gain * np.linalg.solve(Lhat, e[..., None])[..., 0]
+
+
+def control_law(
+    features: FeatureSet,
+    p_star: Array,
+    true_ranges_star: Array,
+    gain: float,
+    matrix: str,
+    depths: DepthModel,
+) -> ControlLaw:
+    """A ControlLaw whose desired matrix is L(s*, P*hat) at the desired unit vectors."""
+    L_star = features.interaction(p_star, depths.ranges(p_star, true_ranges_star))
+    return ControlLaw(features, gain, matrix, depths, L_star)

@@ -1,0 +1,109 @@
+"""MCAP logs: one file per run, JSON messages with JSON-Schema schemas (docs/log-format.md).
+
+The metadata record ``experiment`` holds the resolved experiment as JSON and the package
+version; each channel is registered the first time a message is written to it. Message
+times are simulated time in nanoseconds.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+from replicate import __version__
+
+NUMBER_ARRAY = {"type": "array", "items": {"type": "number"}}
+SERVO_SCHEMA = {
+    "title": "replicate.Servo",
+    "description": "One control step: features, error, camera velocity and status.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "simulated time (s)"},
+        "k": {"type": "integer", "description": "control step"},
+        "s": NUMBER_ARRAY,
+        "s_star": NUMBER_ARRAY,
+        "e": NUMBER_ARRAY,
+        "v": {
+            **NUMBER_ARRAY,
+            "description": "v_c in the camera frame: vx vy vz (m/s) wx wy wz (rad/s)",
+        },
+        "cond_Lv": {"type": ["number", "null"]},
+        "status": {"type": ["string", "null"], "description": "outcome, on the last message only"},
+    },
+    "required": ["t", "k", "s", "s_star", "e", "v", "cond_Lv", "status"],
+}
+CAMERA_POSE_SCHEMA = {
+    "title": "replicate.CameraPose",
+    "description": "Truth: the current camera in the desired camera frame, c*Mc, and the points.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number"},
+        "k": {"type": "integer"},
+        "translation": {**NUMBER_ARRAY, "description": "c*tc (m)"},
+        "theta_u": {**NUMBER_ARRAY, "description": "thetau(c*Rc) (rad)"},
+        "points": {
+            "type": "array",
+            "items": NUMBER_ARRAY,
+            "description": "cP_i (m), feature order",
+        },
+    },
+    "required": ["t", "k", "translation", "theta_u", "points"],
+}
+SCHEMAS: dict[str, dict[str, Any]] = {"/servo": SERVO_SCHEMA, "/camera_pose": CAMERA_POSE_SCHEMA}
+
+
+def encode(payload: dict[str, Any]) -> bytes:
+    """Compact, deterministic JSON (floats as Python's shortest round-trip repr)."""
+    return json.dumps(payload, separators=(",", ":"), allow_nan=True).encode()
+
+
+class Recorder:
+    """Writes one run to an MCAP file. Use as a context manager: the file is finished (its
+    summary and index written) however the run ends."""
+
+    def __init__(self, path: Path, experiment_json: str, chunk_size: int = 64 * 1024) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._file = path.open("wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"fomena-vs-replicator {__version__}")
+        self._writer.add_metadata(
+            "experiment", {"experiment": experiment_json, "version": __version__}
+        )
+        self._channels: dict[str, int] = {}
+
+    def channel(self, topic: str, schema: dict[str, Any] | None = None) -> int:
+        """The id of ``topic``, registering it with its JSON schema on first use."""
+        if topic not in self._channels:
+            schema = schema if schema is not None else SCHEMAS[topic]
+            schema_id = self._writer.register_schema(
+                name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
+            )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_id
+            )
+        return self._channels[topic]
+
+    def write(self, topic: str, t: float, payload: dict[str, Any], schema: Any = None) -> None:
+        """One message on ``topic`` at simulated time t (s)."""
+        stamp = round(t * 1e9)
+        self._writer.add_message(
+            self.channel(topic, schema), log_time=stamp, data=encode(payload), publish_time=stamp
+        )
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._writer.finish()
+            self._file.close()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

@@ -1,0 +1,33 @@
+"""A free-flying camera: the velocity integrated exactly over each step, as ViSP's
+vpSimulatorCamera does (``wMc <- wMc exp(v_c dt)``, SPEC 1)."""
+
+from __future__ import annotations
+
+from replicate.geometry import Array, exp_twist, inverse, transform_points
+from replicate.platforms.base import Observation
+
+
+class FreeCamera:
+    """A camera with no dynamics, moved by the SE(3) exponential of each velocity.
+
+    The world frame is the target frame o. ``oP`` are the servoed points in o, ``cdMo`` the
+    desired camera pose and ``cdMc`` the initial one (both given in the desired frame c*).
+    """
+
+    def __init__(self, oP: Array, cdMo: Array, cdMc: Array, dt: float) -> None:
+        self.oP = oP
+        self.cdMo = cdMo
+        self.oMc = inverse(cdMo) @ cdMc
+        self.dt = dt
+
+    def _observation(self, oMc: Array) -> Observation:
+        return Observation(cdMc=self.cdMo @ oMc, points_c=transform_points(inverse(oMc), self.oP))
+
+    def observe(self) -> Observation:
+        return self._observation(self.oMc)
+
+    def observe_desired(self) -> Observation:
+        return self._observation(inverse(self.cdMo))
+
+    def apply(self, v_c: Array) -> None:
+        self.oMc = self.oMc @ exp_twist(v_c, self.dt)

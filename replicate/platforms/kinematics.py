@@ -1,0 +1,163 @@
+"""Kinematics of the Adept Viper 850 as ViSP models it (vpViper, vpViper850).
+
+Classic Denavit-Hartenberg: frame i is frame i-1 moved by
+``T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` with ``theta_i = q_i + offset_i``, and
+``fMe(q) = T1 T2 T3 T4 T5 T6 Tz(d6)`` (ViSP's vpViper::get_fMe, with vpViper850's
+constants). Joint i turns about z of frame i-1. Twists are ``(v, w)`` 6-vectors (SPEC 1);
+ViSP's naming: ``fJe`` gives the end-effector twist in the base frame f, ``eJe`` the same
+twist in e, both with ``v`` the velocity of e's origin. ``urdf/viper850.urdf`` is the same
+arm for pybullet, its URDF joint angles equal to ``q``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from replicate.geometry import Array, skew, theta_u
+
+# Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
+DH: Array = np.array(
+    [
+        [0.075, 0.335, -np.pi / 2, 0.0],
+        [0.365, 0.0, 0.0, 0.0],
+        [0.090, 0.0, -np.pi / 2, -np.pi],
+        [0.0, 0.405, np.pi / 2, 0.0],
+        [0.0, 0.0, -np.pi / 2, 0.0],
+        [0.0, 0.0, 0.0, -np.pi],
+    ]
+)
+D6 = 0.1816  # m, frame 6 to the end-effector frame e along z (vpViper850)
+JOINT_LIMITS: Array = np.deg2rad(
+    [[-170, 170], [-190, 45], [-29, 256], [-190, 190], [-120, 120], [-360, 360]]
+).astype(float)
+URDF_PATH = Path(__file__).resolve().parents[2] / "urdf" / "viper850.urdf"
+
+# |det J| (m^3) below which a configuration counts as near-singular. For this arm
+# |det fJe| = |det J_wrist| |sin q5|, J_wrist the 3x3 position Jacobian of the wrist centre
+# by q1..q3. Over the joint ranges its median is about 0.02 m^3 and 5 % of uniform draws
+# fall below 1e-3 m^3; with a typical |det J_wrist| of 0.04 m^3 the threshold is met at
+# |q5| < 1.4 degrees (the wrist singularity q5 = 0).
+MANIPULABILITY_MIN = 1e-3
+
+
+def _dh_transform(a: float, d: float, alpha: float, theta: float) -> Array:
+    """``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` (classic DH), shape (4, 4)."""
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    return np.array(
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def _frames(q: ArrayLike) -> Array:
+    """The poses ``fM0 .. fM5, fMe``: the frames holding joint axes 1..6, then e; (7, 4, 4)."""
+    q = np.asarray(q, dtype=float)
+    fMi = [np.eye(4)]
+    for (a, d, alpha, offset), q_i in zip(DH, q, strict=True):
+        fMi.append(fMi[-1] @ _dh_transform(a, d, alpha, q_i + offset))
+    fMi[-1] = fMi[-1] @ _dh_transform(0.0, D6, 0.0, 0.0)
+    return np.array(fMi)
+
+
+def fMe(q: ArrayLike) -> Array:
+    """Forward kinematics ``fMe(q) = T1 ... T6 Tz(D6)`` (classic DH; vpViper::get_fMe)."""
+    return _frames(q)[-1]
+
+
+def fJe(q: ArrayLike) -> Array:
+    """The Jacobian with ``(v, w) = fJe(q) dq/dt`` in the base frame f (vpViper::get_fJe).
+
+    Column i, from the axis ``z_{i-1}`` and origin ``p_{i-1}`` of DH frame i-1 in f and
+    e's origin ``p_e``: ``[z_{i-1} x (p_e - p_{i-1}); z_{i-1}]`` (revolute joint).
+    """
+    fMi = _frames(q)
+    z, p = fMi[:-1, :3, 2], fMi[:-1, :3, 3]
+    return np.vstack([np.cross(z, fMi[-1, :3, 3] - p).T, z.T])
+
+
+def eJe(q: ArrayLike) -> Array:
+    """The Jacobian with ``(v, w) = eJe(q) dq/dt`` in frame e (vpViper::get_eJe).
+
+    ``eJe = [[eRf, 0], [0, eRf]] fJe``, eRf the transpose of fMe's rotation: a change of
+    the axes only, since both give the velocity of e's origin (not ``eVf fJe``).
+    """
+    return np.kron(np.eye(2), fMe(q)[:3, :3].T) @ fJe(q)
+
+
+def twist_transform(aMb: ArrayLike) -> Array:
+    """The velocity twist matrix ``aVb = [[aRb, [atb]x aRb], [0, aRb]]`` (vpVelocityTwistMatrix).
+
+    It maps a twist ``(v, w)`` expressed in frame b (v: velocity of b's origin) to the same
+    rigid motion expressed in frame a (v: velocity of the point at a's origin).
+    """
+    aMb = np.asarray(aMb, dtype=float)
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    aVb = np.zeros((6, 6))
+    aVb[:3, :3] = aVb[3:, 3:] = R
+    aVb[:3, 3:] = skew(t) @ R
+    return aVb
+
+
+def manipulability(q: ArrayLike) -> float:
+    """Yoshikawa's measure ``sqrt(det(J J^T)) = |det fJe(q)|`` (m^3), 0 at a singularity."""
+    return float(abs(np.linalg.det(fJe(q))))
+
+
+def _pose_residual(fMe_target: Array, fMe_q: Array) -> Array:
+    """``(p* - p, thetau(R* R^T))`` in f: the twist, to first order, that moves fMe_q to target."""
+    return np.concatenate(
+        [fMe_target[:3, 3] - fMe_q[:3, 3], theta_u(fMe_target[:3, :3] @ fMe_q[:3, :3].T)]
+    )
+
+
+def inverse_kinematics(
+    fMe_target: ArrayLike, q_seed: ArrayLike, tol: float = 1e-9, max_iter: int = 200
+) -> Array:
+    """Joint angles q, inside JOINT_LIMITS, with ``fMe(q) = fMe_target``.
+
+    Damped least squares (Levenberg-Marquardt, after Sugihara, T-RO 2011) from ``q_seed``:
+    ``q <- clip(q + J^T (J J^T + lambda^2 I)^-1 e)``, ``J = fJe(q)``, ``e`` the residual
+    ``(p* - p, thetau(R* R^T))`` in f, ``lambda^2 = |e|^2 + 1e-9``; stops once the position
+    error is below ``tol`` m and the rotation error below ``tol`` rad. Raises ValueError when
+    it does not converge (pose out of reach), or converges at a joint limit or at a
+    near-singular configuration (manipulability below MANIPULABILITY_MIN).
+    """
+    fMe_target = np.asarray(fMe_target, dtype=float)
+    lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
+    q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
+    converged, e = False, np.zeros(6)
+    for _ in range(max_iter):
+        e = _pose_residual(fMe_target, fMe(q))
+        converged = np.linalg.norm(e[:3]) < tol and np.linalg.norm(e[3:]) < tol
+        if converged:
+            break
+        J = fJe(q)
+        damping = e @ e + 1e-9
+        q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e), lower, upper)
+    at_limit = (np.flatnonzero((q - lower < 1e-6) | (upper - q < 1e-6)) + 1).tolist()
+    if not converged:
+        raise ValueError(
+            f"inverse_kinematics: no convergence in {max_iter} iterations (residual "
+            f"{np.linalg.norm(e[:3]):.3g} m, {np.linalg.norm(e[3:]):.3g} rad"
+            + (f", stuck at the limit of joint(s) {at_limit}" if at_limit else "")
+            + "): the pose is out of reach or beyond the joint limits; try another q_seed "
+            "or a pose closer to the arm's workspace centre"
+        )
+    if at_limit:
+        raise ValueError(
+            f"inverse_kinematics: pose reached only at the limit of joint(s) {at_limit}; "
+            "try another q_seed or a pose inside the joint limits"
+        )
+    if manipulability(q) < MANIPULABILITY_MIN:
+        raise ValueError(
+            f"inverse_kinematics: solution near a singularity (manipulability "
+            f"{manipulability(q):.2g} m^3 < {MANIPULABILITY_MIN}); try a pose away from it"
+        )
+    return q

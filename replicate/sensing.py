@@ -1,0 +1,52 @@
+"""From an observation to measured unit vectors on the sphere.
+
+The free-flying camera is sensed by exact projection through the camera model: the true
+points are projected to pixels, then lifted back to the sphere, so that the simulations
+take the same path through the camera model as the robot's rendered images do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from replicate.cameras import CameraModel
+from replicate.geometry import Array
+from replicate.platforms.base import Observation
+
+
+class LostFeature(Exception):
+    """A servoed point could not be measured (behind the camera, outside the image, or no
+    longer found by the tracker)."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Pixels (n, 2) of the servoed points and their unit vectors p_s (n, 3)."""
+
+    pixels: Array
+    p_s: Array
+
+
+@dataclass(frozen=True)
+class ExactSensor:
+    """Projection of the true points through ``camera``; with ``require_in_image`` a point
+    outside the image counts as lost, as it would be for a real camera."""
+
+    camera: CameraModel
+    require_in_image: bool = False
+
+    def measure(self, obs: Observation) -> Measurement:
+        P_c = obs.points_c
+        ok = self.camera.projectable(P_c)
+        if not ok.all():
+            raise LostFeature(f"point(s) {_indices(~ok)} behind the camera")
+        pixels = self.camera.project(P_c)
+        if self.require_in_image:
+            inside = self.camera.in_image(pixels)
+            if not inside.all():
+                raise LostFeature(f"point(s) {_indices(~inside)} outside the image")
+        return Measurement(pixels, self.camera.lift(pixels))
+
+
+def _indices(mask: Array) -> str:
+    return ", ".join(str(i) for i in mask.nonzero()[0])

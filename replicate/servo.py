@@ -1,0 +1,161 @@
+"""The one servo loop that serves every experiment:
+
+    platform.observe() -> sensor.measure() (pixels, unit vectors p_s) -> features s, e
+      -> Lhat -> v_c = -lambda Lhat^-1 e -> platform.apply(v_c) -> log every step
+
+Each step is logged before the velocity is applied; the last /servo message carries the
+run's outcome in ``status``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from replicate.control import ControlLaw
+from replicate.experiments import Stop
+from replicate.geometry import pose_error, theta_u
+from replicate.log import Recorder
+from replicate.platforms.base import Observation, Platform
+from replicate.sensing import LostFeature, Measurement
+
+STATUSES = ("converged", "max_steps", "diverged", "singular", "lost_feature")
+
+
+class Sensor(Protocol):
+    """What the loop needs of a sensor (exact projection or images plus detection)."""
+
+    def measure(self, obs: Observation) -> Measurement: ...
+
+
+@dataclass
+class RunSummary:
+    """The outcome of a run and the figures the end-of-run screen shows."""
+
+    status: str
+    reason: str
+    steps: int
+    final_error: float
+    final_translation_m: float
+    final_rotation_deg: float
+    max_v: float  # max |v| (m/s)
+    max_w: float  # max |w| (rad/s)
+    max_cond_Lv: float | None
+
+
+def _pose_payload(t: float, k: int, obs: Observation) -> dict:
+    return {
+        "t": t,
+        "k": k,
+        "translation": obs.cdMc[:3, 3].tolist(),
+        "theta_u": theta_u(obs.cdMc[:3, :3]).tolist(),
+        "points": obs.points_c.tolist(),
+    }
+
+
+def servo(
+    platform: Platform,
+    sensor: Sensor,
+    law: ControlLaw,
+    stop: Stop,
+    dt: float,
+    recorder: Recorder,
+    on_step: Callable[[int, float], None] | None = None,
+) -> RunSummary:
+    """Run the control loop until ``stop`` says so; every step goes to ``recorder``."""
+    features = law.features
+    e0_norm: float | None = None
+    max_v = max_w = 0.0
+    conds: list[float] = []
+    k, e_norm, reason = 0, float("nan"), ""
+    obs = platform.observe()
+    while True:
+        t = k * dt
+        status: str | None = None
+        v = np.zeros(6)
+        try:
+            meas = sensor.measure(obs)
+        except LostFeature as exc:
+            status, reason = "lost_feature", str(exc)
+            s = e = np.full(features.s_star.shape, np.nan)
+            cond_Lv = None
+        else:
+            s = features.value(meas.p_s)
+            e = features.error(s)
+            e_norm = float(np.linalg.norm(e))
+            e0_norm = e_norm if e0_norm is None else e0_norm
+            Lhat = law.Lhat(meas.p_s, np.linalg.norm(obs.points_c, axis=-1))
+            cond_Lv = features.cond_Lv(Lhat)
+            if cond_Lv is not None:
+                conds.append(float(cond_Lv))
+            if not np.isfinite(e_norm) or e_norm > stop.divergence * e0_norm:
+                status, reason = "diverged", f"|e| = {e_norm:.3g} > {stop.divergence:g} |e0|"
+            elif e_norm < stop.tolerance:
+                status, reason = "converged", f"|e| = {e_norm:.3g} < {stop.tolerance:g}"
+            elif (cond := float(np.linalg.cond(Lhat))) > stop.singular_cond:
+                status, reason = "singular", f"cond(Lhat) = {cond:.3g} > {stop.singular_cond:g}"
+            else:
+                v = law.velocity(Lhat, e)
+                if k >= stop.max_steps:
+                    status, reason = "max_steps", f"{stop.max_steps} steps without converging"
+        max_v = max(max_v, float(np.linalg.norm(v[:3])))
+        max_w = max(max_w, float(np.linalg.norm(v[3:])))
+        recorder.write(
+            "/servo",
+            t,
+            {
+                "t": t,
+                "k": k,
+                "s": s.tolist(),
+                "s_star": features.s_star.tolist(),
+                "e": e.tolist(),
+                "v": v.tolist(),
+                "cond_Lv": None if cond_Lv is None else float(cond_Lv),
+                "status": status,
+            },
+        )
+        recorder.write("/camera_pose", t, _pose_payload(t, k, obs))
+        for topic, payload in obs.telemetry.items():
+            recorder.write(topic, t, payload)
+        if on_step is not None:
+            on_step(k, e_norm)
+        if status is not None:
+            break
+        platform.apply(v)
+        obs = platform.observe()
+        k += 1
+    translation, rotation = pose_error(obs.cdMc)
+    return RunSummary(
+        status=status,
+        reason=reason,
+        steps=k,
+        final_error=e_norm,
+        final_translation_m=float(translation),
+        final_rotation_deg=float(np.degrees(rotation)),
+        max_v=max_v,
+        max_w=max_w,
+        max_cond_Lv=max(conds) if conds else None,
+    )
+
+
+def summary_lines(
+    name: str, features: str, summary: RunSummary, other_minimum_m: float
+) -> list[str]:
+    """The end-of-run screen."""
+    outcome = summary.status
+    if summary.status == "converged" and summary.final_translation_m > other_minimum_m:
+        outcome += " (to another global minimum: the image matches, the pose does not)"
+    cond = "n/a" if summary.max_cond_Lv is None else f"{summary.max_cond_Lv:.4g}"
+    return [
+        f"{name} s_{features}: {outcome}",
+        f"  reason            {summary.reason}",
+        f"  steps             {summary.steps}",
+        f"  final |e|         {summary.final_error:.3e}",
+        f"  final pose error  {summary.final_translation_m * 1e3:.4f} mm, "
+        f"{summary.final_rotation_deg:.4f} deg",
+        f"  max |v|, |w|      {summary.max_v:.4g} m/s, {summary.max_w:.4g} rad/s",
+        f"  max cond(L_v)     {cond}",
+    ]

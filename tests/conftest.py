@@ -1,0 +1,44 @@
+"""Shared fixtures: random scenes in front of a camera, and runs of the shipped experiments."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from replicate.experiments import resolve
+from replicate.geometry import exp_twist, inverse, transform_points
+from replicate.runner import run
+
+
+def random_points(rng: np.random.Generator) -> np.ndarray:
+    """Three points 0.5-3 m in front of the camera, well apart and not aligned."""
+    while True:
+        P = np.column_stack([rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.5, 3, 3)])
+        if np.linalg.norm(np.cross(P[1] - P[0], P[2] - P[0])) > 0.05:
+            return P
+
+
+def unit(P: np.ndarray) -> np.ndarray:
+    return P / np.linalg.norm(P, axis=-1, keepdims=True)
+
+
+def moved(P_c: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """The points in the frame of the camera after it moved by exp(twist)."""
+    return transform_points(inverse(exp_twist(twist, 1.0)), P_c)
+
+
+@pytest.fixture(scope="session")
+def shipped_runs(tmp_path_factory: pytest.TempPathFactory):
+    """Run each shipped simulation once per session: {(name, features): (summary, log)}."""
+    out = tmp_path_factory.mktemp("runs")
+    cache: dict[tuple[str, str], tuple] = {}
+
+    def get(name: str, features: str):
+        if (name, features) not in cache:
+            log = Path(out) / f"{name}-{features}.mcap"
+            cache[name, features] = (run(resolve(name), features, log), log)
+        return cache[name, features]
+
+    return get

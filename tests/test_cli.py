@@ -1,0 +1,97 @@
+"""The command line: listing, running, and bad input answered by one line and exit code 2."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from replicate.experiments import EXPERIMENTS_DIR
+
+A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
+
+
+def replicate(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_list_prints_one_line_per_experiment():
+    result = replicate("list")
+    assert result.returncode == 0
+    names = [line.split()[0] for line in result.stdout.splitlines()]
+    assert names == sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml"))
+    assert {"A1", "A7"} <= set(names)
+
+
+def test_run_writes_the_default_log_and_prints_the_summary(tmp_path):
+    result = replicate("run", "A4", "--features", "sp", "--quiet", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "logs" / "A4-sp.mcap").stat().st_size > 0
+    for field in ("converged", "steps", "final |e|", "final pose error", "max |v|", "cond(L_v)"):
+        assert field in result.stdout
+
+
+def test_run_a_users_file_with_out(tmp_path):
+    mine = tmp_path / "mine.toml"
+    mine.write_text(A1.replace('name = "A1"', 'name = "mine"').replace("5000", "10"))
+    result = replicate("run", str(mine), "--out", str(tmp_path / "x.mcap"), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "mine s_sp: max_steps" in result.stdout
+    assert (tmp_path / "x-sp.mcap").exists() and (tmp_path / "x-pp.mcap").exists()
+
+
+def edited(old: str, new: str) -> str:
+    assert old in A1
+    return A1.replace(old, new)
+
+
+BAD_FILES = {
+    "malformed": ("gain = = 1", "not valid TOML"),
+    "incomplete": (A1.replace("dt = 0.01  # control period (s)\n", ""), "missing key 'dt'"),
+    "unknown key": (edited("gain = 1.0", "gain = 1.0\ngian = 2.0"), "unknown key 'gian'"),
+    "negative gain": (edited("gain = 1.0", "gain = -1.0"), "gain must be positive"),
+    "negative dt": (edited("dt = 0.01", "dt = -0.01"), "dt must be positive"),
+    "two points": (
+        edited("[0.0, 0.5, 0.3], ", ""),
+        "exactly three points",
+    ),
+    "aligned": (
+        re.sub(r"points = \[.*\]", "points = [[0, 0, 0.3], [0.1, 0, 0.3], [0.3, 0, 0.3]]", A1),
+        "aligned",
+    ),
+    "bad choice": (edited('matrix = "current"', 'matrix = "curent"'), "choose one of"),
+    "wrong type": (edited("max_steps = 5000", 'max_steps = "many"'), "expected int"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
+    text, message = BAD_FILES[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    result = replicate("run", str(path), "--quiet", cwd=tmp_path)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert message in result.stderr
+    assert not (tmp_path / "logs").exists()  # refused before any run
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("run", "A9"), "unknown experiment 'A9'"),
+        (("run", "nonexistent.toml"), "no such experiment file"),
+        (("run", "A1", "--features", "qq"), "invalid choice"),
+        (("frobnicate",), "invalid choice"),
+    ],
+)
+def test_bad_arguments_are_one_line_and_exit_2(args, message):
+    result = replicate(*args)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert message in result.stderr
