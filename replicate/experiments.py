@@ -3,7 +3,7 @@
 Every number the paper leaves open is stated in the file; an unknown key, a missing one,
 a value of the wrong type or out of range is an ``ExperimentError`` whose one-line message
 names the key and the fix. Sections belonging to one platform (the arm's) are parsed by
-that platform's own schema, registered in ``PLATFORM_SECTIONS``.
+that platform's own schema (``PLATFORM_SECTIONS``).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from replicate.cameras import CameraModel
 from replicate.control import DEPTHS, MATRICES
 from replicate.features import FEATURE_SETS
 from replicate.geometry import Array, pose
+from replicate.platforms.arm_config import ARM_SECTIONS, parse_arm
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 PLATFORMS = ("free_camera", "arm")
@@ -173,7 +174,9 @@ def _plain(x: Any) -> Any:
 
 
 # Parsers of platform-specific sections: platform name -> (section names, parser).
-PLATFORM_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[Table], Any]]] = {}
+PLATFORM_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[Table], Any]]] = {
+    "arm": (ARM_SECTIONS, parse_arm),
+}
 
 
 def _camera(t: Table) -> CameraModel:

@@ -12,9 +12,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
+from numpy.typing import NDArray
 
-from replicate import __version__
+from replicate import __version__, foxglove
 
 NUMBER_ARRAY = {"type": "array", "items": {"type": "number"}}
 SERVO_SCHEMA = {
@@ -53,7 +55,31 @@ CAMERA_POSE_SCHEMA = {
     },
     "required": ["t", "k", "translation", "theta_u", "points"],
 }
-SCHEMAS: dict[str, dict[str, Any]] = {"/servo": SERVO_SCHEMA, "/camera_pose": CAMERA_POSE_SCHEMA}
+POINTS_SCHEMA = {
+    "title": "replicate.Points",
+    "description": "The measured points: pixels and their unit vectors on the sphere.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number"},
+        "k": {"type": "integer"},
+        "pixels": {
+            "type": "array",
+            "items": NUMBER_ARRAY,
+            "description": "(u, v) px, feature order",
+        },
+        "p_s": {
+            "type": "array",
+            "items": NUMBER_ARRAY,
+            "description": "unit vectors, camera frame",
+        },
+    },
+    "required": ["t", "k", "pixels", "p_s"],
+}
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "/servo": SERVO_SCHEMA,
+    "/camera_pose": CAMERA_POSE_SCHEMA,
+    "/points": POINTS_SCHEMA,
+}
 
 
 def encode(payload: dict[str, Any]) -> bytes:
@@ -89,10 +115,18 @@ class Recorder:
         return self._channels[topic]
 
     def write(self, topic: str, t: float, payload: dict[str, Any], schema: Any = None) -> None:
-        """One message on ``topic`` at simulated time t (s)."""
+        """One JSON message on ``topic`` at simulated time t (s)."""
+        self._add(topic, t, encode(payload), schema)
+
+    def write_image(self, topic: str, t: float, frame_id: str, image: NDArray[np.uint8]) -> None:
+        """One image as foxglove.CompressedImage (PNG: lossless, the image the detector saw)."""
+        payload = foxglove.compressed_image(t, frame_id, image)
+        self._add(topic, t, encode(payload), foxglove.COMPRESSED_IMAGE)
+
+    def _add(self, topic: str, t: float, data: bytes, schema: Any) -> None:
         stamp = round(t * 1e9)
         self._writer.add_message(
-            self.channel(topic, schema), log_time=stamp, data=encode(payload), publish_time=stamp
+            self.channel(topic, schema), log_time=stamp, data=data, publish_time=stamp
         )
 
     def close(self) -> None:

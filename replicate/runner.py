@@ -10,13 +10,15 @@ import numpy as np
 from tqdm import tqdm
 
 from replicate.control import ControlLaw, DepthModel, control_law, thales_depth
-from replicate.experiments import Experiment
+from replicate.experiments import Experiment, ExperimentError
 from replicate.features import make_feature_set
+from replicate.geometry import inverse, transform_points
 from replicate.log import Recorder
-from replicate.platforms.base import Platform
+from replicate.platforms.base import Observation, Platform
 from replicate.platforms.free_camera import FreeCamera
-from replicate.sensing import ExactSensor
+from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement
 from replicate.servo import RunSummary, Sensor, servo
+from replicate.vision import DotTracker
 
 # A run whose image error converged with the camera farther than this from the desired
 # pose has reached another global minimum (the paper's A2 and A6 with s_pp).
@@ -30,41 +32,84 @@ class Setup:
     law: ControlLaw
 
 
+def _initial_truth(exp: Experiment) -> Observation:
+    """The points seen from the initial pose, from the experiment alone."""
+    cMo = inverse(exp.cdMc.M) @ exp.cdMo.M
+    return Observation(cdMc=exp.cdMc.M, points_c=transform_points(cMo, exp.points))
+
+
+def _arm(exp: Experiment) -> tuple[Platform, Sensor, Measurement]:
+    """The arm, its image sensor, and the desired measurement from the desired image."""
+    from replicate.platforms.arm import Arm
+    from replicate.rendering import renderer_for
+
+    try:  # the initial image must show every point, as a real set-up would be checked
+        ExactSensor(exp.camera, require_in_image=True).measure(_initial_truth(exp))
+    except LostFeature as exc:
+        raise ExperimentError(
+            f"initial pose: {exc} of the initial image; choose a pose that sees all points"
+        ) from None
+    config = exp.platform_config
+    platform = Arm(exp, renderer_for(exp.camera, config.supersampling))
+
+    def sensor_from(obs: Observation) -> ImageSensor:
+        expected = exp.camera.project(obs.points_c)  # the user's initial click
+        return ImageSensor(
+            exp.camera, DotTracker(expected, config.gate_px), config.min_area_px,
+            config.max_area_px,
+        )  # fmt: skip
+
+    desired = platform.observe_desired()
+    try:
+        desired_measurement = sensor_from(desired).measure(desired)
+    except LostFeature as exc:
+        raise ExperimentError(f"desired image: {exc}; check the desired pose") from None
+    return platform, sensor_from(_initial_truth(exp)), desired_measurement
+
+
 def build(exp: Experiment, features: str) -> Setup:
     """The platform, sensor and control law of one run of ``exp`` with feature set
     ``features``; the desired features come from the desired pose's measurement."""
-    if exp.platform != "free_camera":
-        raise NotImplementedError(f"platform {exp.platform!r} is not available yet")
-    platform = FreeCamera(exp.points, exp.cdMo.M, exp.cdMc.M, exp.control.dt)
-    sensor = ExactSensor(exp.camera, require_in_image=exp.stop.in_image)
-    desired = platform.observe_desired()
-    p_star = sensor.measure(desired).p_s
+    if exp.platform == "arm":
+        platform, sensor, desired_measurement = _arm(exp)
+    else:
+        platform = FreeCamera(exp.points, exp.cdMo.M, exp.cdMc.M, exp.control.dt)
+        sensor = ExactSensor(exp.camera, require_in_image=exp.stop.in_image)
+        desired_measurement = sensor.measure(platform.observe_desired())
+    p_star = desired_measurement.p_s
     fs = make_feature_set(features, p_star, exp.control.pair)
     side = float(np.linalg.norm(exp.points[1] - exp.points[0]))
     depths = DepthModel(exp.control.depths, exp.control.depth_scale, thales_depth(p_star, side))
-    law = control_law(
-        fs, p_star, np.linalg.norm(desired.points_c, axis=-1), exp.control.gain,
-        exp.control.matrix, depths,
-    )  # fmt: skip
+    true_ranges_star = np.linalg.norm(transform_points(exp.cdMo.M, exp.points), axis=-1)
+    law = control_law(fs, p_star, true_ranges_star, exp.control.gain, exp.control.matrix, depths)
     return Setup(platform, sensor, law)
+
+
+def image_every(exp: Experiment) -> int:
+    """Every how many steps the run logs its image (robot runs: vision.image_every)."""
+    return exp.platform_config.image_every if exp.platform == "arm" else 0
 
 
 def run(exp: Experiment, features: str, log_path: Path, progress: bool = False) -> RunSummary:
     """One run of ``exp`` with ``features``, logged to ``log_path``."""
     setup = build(exp, features)
-    with (
-        Recorder(log_path, exp.to_json()) as recorder,
-        tqdm(
-            total=exp.stop.max_steps, desc=f"{exp.name} s_{features}", unit="step",
-            disable=not progress, leave=False,
-        ) as bar,
-    ):  # fmt: skip
+    try:
+        with (
+            Recorder(log_path, exp.to_json()) as recorder,
+            tqdm(
+                total=exp.stop.max_steps, desc=f"{exp.name} s_{features}", unit="step",
+                disable=None if progress else True, leave=False,
+            ) as bar,
+        ):  # fmt: skip
 
-        def on_step(k: int, e_norm: float) -> None:
-            bar.update(1)
-            if k % 50 == 0:
-                bar.set_postfix_str(f"|e|={e_norm:.2e}")
+            def on_step(k: int, e_norm: float) -> None:
+                bar.update(1)
+                if k % 50 == 0:
+                    bar.set_postfix_str(f"|e|={e_norm:.2e}")
 
-        return servo(
-            setup.platform, setup.sensor, setup.law, exp.stop, exp.control.dt, recorder, on_step
-        )
+            return servo(
+                setup.platform, setup.sensor, setup.law, exp.stop, exp.control.dt, recorder,
+                on_step, image_every(exp),
+            )  # fmt: skip
+    finally:
+        setup.platform.close()

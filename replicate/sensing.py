@@ -2,7 +2,8 @@
 
 The free-flying camera is sensed by exact projection through the camera model: the true
 points are projected to pixels, then lifted back to the sphere, so that the simulations
-take the same path through the camera model as the robot's rendered images do.
+take the same path through the camera model as the robot's rendered images do. The arm's
+camera is sensed from its rendered images: dots detected, tracked, then lifted.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
 from replicate.platforms.base import Observation
+from replicate.vision import DotTracker, TrackingError, detect_dots
 
 
 class LostFeature(Exception):
@@ -50,3 +52,25 @@ class ExactSensor:
 
 def _indices(mask: Array) -> str:
     return ", ".join(str(i) for i in mask.nonzero()[0])
+
+
+@dataclass
+class ImageSensor:
+    """Dots detected in the rendered image, tracked from frame to frame, lifted to the
+    sphere through ``camera``; a tracking failure (a dot lost or ambiguous) is a lost
+    feature. ``tracker`` starts at the expected pixels of the points (the initial click)."""
+
+    camera: CameraModel
+    tracker: DotTracker
+    min_area_px: float
+    max_area_px: float
+
+    def measure(self, obs: Observation) -> Measurement:
+        if obs.image is None:
+            raise ValueError("ImageSensor: the platform rendered no image")
+        dots = detect_dots(obs.image, self.min_area_px, self.max_area_px)
+        try:
+            pixels = self.tracker.update(dots.centroids)
+        except TrackingError as exc:
+            raise LostFeature(str(exc)) from None
+        return Measurement(pixels, self.camera.lift(pixels))

@@ -15,6 +15,8 @@ from typing import Protocol
 
 import numpy as np
 
+from replicate import foxglove
+from replicate.cameras import CameraModel
 from replicate.control import ControlLaw
 from replicate.experiments import Stop
 from replicate.geometry import pose_error, theta_u
@@ -27,6 +29,8 @@ STATUSES = ("converged", "max_steps", "diverged", "singular", "lost_feature")
 
 class Sensor(Protocol):
     """What the loop needs of a sensor (exact projection or images plus detection)."""
+
+    camera: CameraModel
 
     def measure(self, obs: Observation) -> Measurement: ...
 
@@ -64,8 +68,10 @@ def servo(
     dt: float,
     recorder: Recorder,
     on_step: Callable[[int, float], None] | None = None,
+    image_every: int = 1,
 ) -> RunSummary:
-    """Run the control loop until ``stop`` says so; every step goes to ``recorder``."""
+    """Run the control loop until ``stop`` says so; every step goes to ``recorder``, and
+    every ``image_every``-th image the platform rendered (0: none) with its calibration."""
     features = law.features
     e0_norm: float | None = None
     max_v = max_w = 0.0
@@ -118,8 +124,18 @@ def servo(
             },
         )
         recorder.write("/camera_pose", t, _pose_payload(t, k, obs))
-        for topic, payload in obs.telemetry.items():
-            recorder.write(topic, t, payload)
+        if status != "lost_feature":
+            recorder.write(
+                "/points",
+                t,
+                {"t": t, "k": k, "pixels": meas.pixels.tolist(), "p_s": meas.p_s.tolist()},
+            )
+        for topic, (schema, payload) in obs.telemetry.items():
+            recorder.write(topic, t, payload, schema)
+        if obs.image is not None and image_every and k % image_every == 0:
+            recorder.write_image("/image", t, "camera", obs.image)
+            calibration = foxglove.camera_calibration(t, "camera", sensor.camera)
+            recorder.write("/camera_calibration", t, calibration, foxglove.CAMERA_CALIBRATION)
         if on_step is not None:
             on_step(k, e_norm)
         if status is not None:

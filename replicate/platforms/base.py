@@ -20,7 +20,8 @@ class Observation:
     cdMc: Array
     points_c: Array
     image: NDArray[np.uint8] | None = None
-    telemetry: dict[str, dict[str, Any]] = field(default_factory=dict)
+    telemetry: dict[str, tuple[dict[str, Any], dict[str, Any]]] = field(default_factory=dict)
+    """Extra channels of the platform: topic -> (JSON schema, payload)."""
 
 
 class Platform(Protocol):
@@ -36,4 +37,8 @@ class Platform(Protocol):
 
     def apply(self, v_c: Array) -> None:
         """Hold the camera velocity v_c = (v, w) (camera frame) for one control period."""
+        ...
+
+    def close(self) -> None:
+        """Release what the platform holds (a physics session)."""
         ...

@@ -31,3 +31,6 @@ class FreeCamera:
 
     def apply(self, v_c: Array) -> None:
         self.oMc = self.oMc @ exp_twist(v_c, self.dt)
+
+    def close(self) -> None:
+        """Nothing to release."""

@@ -1,0 +1,91 @@
+"""Wall time per control step of the robot experiments, split into render, detection,
+control, physics and logging, for the perspective and the fish-eye camera.
+
+The real servo loop runs; its parts are timed through thin wrappers around the renderer,
+the sensor, the control law, the platform's apply and the recorder.
+
+    python benchmarks/robot_step.py [--steps 100] [EXPERIMENT ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import tempfile
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replicate.experiments import resolve
+from replicate.log import Recorder
+from replicate.runner import build, image_every
+from replicate.servo import servo
+
+Timings = dict[str, list[float]]
+
+
+def timed(timings: Timings, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            timings[part].append(time.perf_counter() - start)
+
+    return wrapper
+
+
+def measure(name: str, steps: int) -> tuple[Timings, float, int]:
+    exp = resolve(name)
+    exp = replace(exp, stop=replace(exp.stop, max_steps=steps))
+    setup = build(exp, exp.features[0])
+    timings: Timings = defaultdict(list)
+    renderer = setup.platform.renderer
+    renderer.render = timed(timings, "render", renderer.render)
+    setup.sensor.measure = timed(timings, "detection", setup.sensor.measure)
+    law = setup.law
+    object.__setattr__(law, "Lhat", timed(timings, "control", law.Lhat))
+    object.__setattr__(law, "velocity", timed(timings, "control", law.velocity))
+    setup.platform.apply = timed(timings, "physics", setup.platform.apply)
+    with tempfile.TemporaryDirectory() as tmp, Recorder(Path(tmp) / "b.mcap", exp.to_json()) as rec:
+        rec.write = timed(timings, "logging", rec.write)
+        rec.write_image = timed(timings, "logging", rec.write_image)
+        start = time.perf_counter()
+        summary = servo(
+            setup.platform, setup.sensor, law, exp.stop, exp.control.dt, rec, None,
+            image_every(exp),
+        )  # fmt: skip
+        total = time.perf_counter() - start
+    setup.platform.close()
+    return timings, total, summary.steps + 1
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("experiments", nargs="*", default=["B4", "B5"])
+    parser.add_argument("--steps", type=int, default=100)
+    args = parser.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {platform.python_version()}")
+    print(f"{'experiment':10s} {'camera':12s} " + " ".join(
+        f"{p:>10s}" for p in ("render", "detection", "control", "physics", "logging", "total")
+    ) + "   (ms per step)")  # fmt: skip
+    for name in args.experiments:
+        timings, total, steps = measure(name, args.steps)
+        camera = resolve(name).camera.kind
+        parts = [
+            1e3 * float(np.sum(timings[p])) / steps
+            for p in ("render", "detection", "control", "physics", "logging")
+        ]
+        print(
+            f"{name:10s} {camera:12s} "
+            + " ".join(f"{x:10.2f}" for x in [*parts, 1e3 * total / steps])
+        )
+
+
+if __name__ == "__main__":
+    main()

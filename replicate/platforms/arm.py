@@ -1,0 +1,175 @@
+"""The eye-in-hand camera on a simulated 6-DOF arm (the Viper 850 of urdf/viper850.urdf).
+
+A camera velocity v_c is turned into joint velocities through the hand-eye transform the
+controller *believes*, ``eMc_hat``, and the arm's Jacobian (as ViSP's vpRobotViper850 does
+for a velocity in the camera frame):
+
+    v_e = eVc_hat v_c,    dq/dt = eJe(q)^-1 v_e,
+
+then either driven by pybullet's velocity motors with physics stepping (``dynamic``) or
+integrated exactly, ``q <- q + dq/dt dt`` (``kinematic``). The camera that sees the scene
+sits at the *true* mounting, ``fMc = fMe(q) eMc``, with fMe read from pybullet's link state.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from replicate import foxglove
+from replicate.experiments import Experiment, ExperimentError
+from replicate.geometry import Array, inverse, transform_points
+from replicate.platforms.arm_config import ArmConfig
+from replicate.platforms.base import Observation
+from replicate.platforms.kinematics import (
+    URDF_PATH,
+    eJe,
+    inverse_kinematics,
+    twist_transform,
+)
+from replicate.rendering import Renderer, load_target
+
+N_JOINTS = 6
+EE_LINK = 6  # the link after the fixed joint ee_joint
+JOINTS_SCHEMA = {
+    "title": "replicate.Joints",
+    "description": "Joint angles (rad) and velocities (rad/s) of the arm.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number"},
+        "k": {"type": "integer"},
+        "q": {"type": "array", "items": {"type": "number"}},
+        "dq_commanded": {"type": "array", "items": {"type": "number"}},
+        "dq_measured": {"type": "array", "items": {"type": "number"}},
+    },
+}
+
+
+class Arm:
+    """The arm in a pybullet DIRECT session, with the target fixed at ``fMo``; the world
+    frame is the robot base frame f. The initial configuration is the inverse kinematics of
+    the initial camera pose; a pose the arm cannot reach is an ExperimentError."""
+
+    def __init__(self, exp: Experiment, renderer: Renderer) -> None:
+        config: ArmConfig = exp.platform_config
+        substeps = exp.control.dt / config.physics_dt
+        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+            raise ExperimentError(
+                "control.dt must be a whole multiple of arm.physics_dt "
+                f"({exp.control.dt} / {config.physics_dt} = {substeps:.4g})"
+            )
+        self.config, self.renderer, self.dt = config, renderer, exp.control.dt
+        self.substeps = round(substeps)
+        self.oP = exp.points
+        self.fMo = config.fMo.M
+        self.fMcd = self.fMo @ inverse(exp.cdMo.M)
+        self.eMc = config.true_eMc.M
+        self.eVc_hat = twist_transform(config.believed_eMc.M)
+        self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, config.q_seed)
+        self.client = p.connect(p.DIRECT)
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        p.setTimeStep(config.physics_dt, physicsClientId=self.client)
+        self.robot = p.loadURDF(str(URDF_PATH), useFixedBase=True, physicsClientId=self.client)
+        load_target(self.client, self.fMo)
+        self.efforts = [
+            p.getJointInfo(self.robot, j, physicsClientId=self.client)[10] for j in range(N_JOINTS)
+        ]
+        for j, q_j in enumerate(self.q0):
+            p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
+        self.dq_commanded = np.zeros(N_JOINTS)
+        self.k = 0
+
+    def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
+        try:
+            return inverse_kinematics(fMc @ inverse(self.eMc), q_seed)
+        except ValueError as exc:
+            raise ExperimentError(
+                f"initial pose unreachable by the arm: {str(exc).split(': ', 1)[-1]}"
+            ) from None
+
+    def joints(self) -> tuple[Array, Array]:
+        """Measured joint angles (rad) and velocities (rad/s)."""
+        states = p.getJointStates(self.robot, range(N_JOINTS), physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def fMe(self) -> Array:
+        """The end-effector pose as pybullet's simulated arm has it."""
+        state = p.getLinkState(
+            self.robot, EE_LINK, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        M = np.eye(4)
+        M[:3, :3] = Rotation.from_quat(state[5]).as_matrix()
+        M[:3, 3] = state[4]
+        return M
+
+    def _observation(self, fMc: Array, telemetry: dict[str, Any]) -> Observation:
+        return Observation(
+            cdMc=inverse(self.fMcd) @ fMc,
+            points_c=transform_points(inverse(fMc) @ self.fMo, self.oP),
+            image=self.renderer.render(self.client, fMc),
+            telemetry=telemetry,
+        )
+
+    def observe(self) -> Observation:
+        q, dq = self.joints()
+        fMe = self.fMe()
+        fMc = fMe @ self.eMc
+        t = self.k * self.dt
+        telemetry: dict[str, Any] = {
+            "/joints": (
+                JOINTS_SCHEMA,
+                {
+                    "t": t,
+                    "k": self.k,
+                    "q": q.tolist(),
+                    "dq_commanded": self.dq_commanded.tolist(),
+                    "dq_measured": dq.tolist(),
+                },
+            ),
+            "/tf": (
+                foxglove.FRAME_TRANSFORMS,
+                foxglove.frame_transforms(
+                    t,
+                    {
+                        ("world", "base"): np.eye(4),
+                        ("base", "e"): fMe,
+                        ("e", "camera"): self.eMc,
+                        ("base", "target"): self.fMo,
+                        ("base", "desired_camera"): self.fMcd,
+                    },
+                ),
+            ),
+        }
+        return self._observation(fMc, telemetry)
+
+    def observe_desired(self) -> Observation:
+        """The view from the desired pose (teach by showing), rendered without moving the arm."""
+        return self._observation(self.fMcd, {})
+
+    def joint_velocities(self, v_c: Array) -> Array:
+        """dq/dt = eJe(q)^-1 eVc_hat v_c."""
+        q, _ = self.joints()
+        return np.linalg.solve(eJe(q), self.eVc_hat @ v_c)
+
+    def apply(self, v_c: Array) -> None:
+        dq = self.joint_velocities(v_c)
+        self.dq_commanded = dq
+        if self.config.mode == "kinematic":
+            q, _ = self.joints()
+            for j, q_j in enumerate(q + dq * self.dt):
+                p.resetJointState(self.robot, j, q_j, dq[j], physicsClientId=self.client)
+        else:
+            p.setJointMotorControlArray(
+                self.robot, range(N_JOINTS), p.VELOCITY_CONTROL,
+                targetVelocities=dq.tolist(), forces=self.efforts, physicsClientId=self.client,
+            )  # fmt: skip
+            for _ in range(self.substeps):
+                p.stepSimulation(physicsClientId=self.client)
+        self.k += 1
+
+    def close(self) -> None:
+        if p.isConnected(self.client):
+            p.disconnect(self.client)

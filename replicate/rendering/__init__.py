@@ -1,0 +1,67 @@
+"""Rendered images of the target for the simulated eye-in-hand camera.
+
+The target (``urdf/target.urdf``): a white 0.30 x 0.30 x 0.005 m plate whose top face is the
+plane z = 0 of the target frame o, with four black discs of radius ``DISC_RADIUS`` centred
+at ``DISC_CENTRES_O`` (frame o): the corners of a 0.20 m square centred on o, 0.2 mm above
+the plate (the centres of cylinders 0.2 mm thick floating 0.1 mm above it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import pybullet as p
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from replicate.cameras import CameraModel
+from replicate.geometry import Array
+from replicate.rendering.fisheye import FisheyeRenderer
+from replicate.rendering.perspective import PerspectiveRenderer
+
+TARGET_URDF = str(Path(__file__).resolve().parents[2] / "urdf" / "target.urdf")
+DISC_RADIUS = 0.005
+DISC_CENTRES_O: Array = np.array(
+    [[0.1, 0.1, 0.0002], [-0.1, 0.1, 0.0002], [-0.1, -0.1, 0.0002], [0.1, -0.1, 0.0002]]
+)
+
+
+class Renderer(Protocol):
+    """What a platform holds: a camera model, and the images of a scene seen from a pose."""
+
+    camera: CameraModel
+
+    def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]: ...
+
+
+def renderer_for(camera: CameraModel, supersampling: int = 2) -> Renderer:
+    """The renderer of a camera: perspective when ``xi_m = 0``, else the cube-map fish-eye."""
+    if camera.xi_m == 0:
+        return PerspectiveRenderer(camera, supersampling)
+    return FisheyeRenderer(camera, supersampling)
+
+
+def load_target(client: int, wMo: ArrayLike | None = None) -> int:
+    """Loads the target, fixed, with frame o at pose ``wMo`` (default identity); its body id."""
+    wMo = np.eye(4) if wMo is None else np.asarray(wMo, dtype=float)
+    return p.loadURDF(
+        TARGET_URDF,
+        basePosition=wMo[:3, 3].tolist(),
+        baseOrientation=Rotation.from_matrix(wMo[:3, :3]).as_quat().tolist(),  # (x, y, z, w)
+        useFixedBase=True,
+        physicsClientId=client,
+    )
+
+
+__all__ = [
+    "DISC_CENTRES_O",
+    "DISC_RADIUS",
+    "TARGET_URDF",
+    "FisheyeRenderer",
+    "PerspectiveRenderer",
+    "Renderer",
+    "load_target",
+    "renderer_for",
+]

@@ -1,0 +1,126 @@
+"""Perspective images of a pybullet scene, rendered through a pinhole ``CameraModel``.
+
+The view matrix is OpenGL's camera-from-world: the camera frame of SPEC 1 (x right, y down,
+z forward) turned to OpenGL's (x right, y up, z backward), ``V = diag(1, -1, -1, 1) cMw``.
+The projection matrix maps the pinhole model onto normalised device coordinates:
+with window coordinates ``x_w = (x_ndc + 1) W / 2`` and OpenGL's pixel centres at half
+integers, the centre of pixel (i, j) (OpenCV) is ``x_w = i + 1/2``, ``y_w = H - j - 1/2``, so
+
+    x_ndc = 2 fu X / (W Z) + 2 (u0 + 1/2) / W - 1
+    y_ndc = -2 fv Y / (H Z) - 2 (v0 + 1/2) / H + 1
+
+(cf. K. Simek, "Calibrated cameras in OpenGL without glFrustum", 2013). pybullet's
+TinyRenderer samples pixel (i, j) at window coordinates (i, H - 1 - j), half a pixel from
+OpenGL's centres: with the matrix above the image of a point lands at (u + 1/2, v - 1/2)
+(measured, docs/rendering.md), so the principal point handed to the renderer is shifted by
+``TINY_RENDERER_OFFSET`` to cancel it.
+
+Supersampling renders at k times the size with the intrinsics of the finer pixel grid,
+``f_k = k f``, ``u0_k = k (u0 + 1/2) - 1/2`` (each coarse pixel is a block of k x k fine
+ones), then averages the blocks (cv2.INTER_AREA).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pybullet as p
+from numpy.typing import ArrayLike, NDArray
+
+from replicate.cameras import CameraModel
+from replicate.geometry import inverse
+
+GL_FROM_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+"""OpenGL's camera frame (y up, z backward) from the camera frame of SPEC 1."""
+
+TINY_RENDERER_OFFSET = (-0.5, 0.5)
+"""Shift (px) of the principal point that makes TinyRenderer's pixel centres OpenCV's."""
+
+LIGHT_DIRECTION = (0.3, 0.2, 1.0)
+"""Fixed direction towards the light, world frame: the plate's shade does not vary over it."""
+LIGHT_AMBIENT, LIGHT_DIFFUSE, LIGHT_SPECULAR = 0.8, 0.2, 0.0
+
+
+def view_matrix(wMc: ArrayLike) -> list[float]:
+    """OpenGL's view matrix ``diag(1, -1, -1, 1) cMw``, column-major as pybullet takes it."""
+    V = GL_FROM_CAMERA @ inverse(wMc)
+    return V.T.ravel().tolist()
+
+
+def projection_matrix(
+    camera: CameraModel, near: float, far: float, offset: tuple[float, float] = (0.0, 0.0)
+) -> list[float]:
+    """OpenGL's projection matrix of a pinhole camera (module docstring), column-major.
+
+    ``offset`` (px) shifts the principal point seen by the renderer to match its own
+    pixel-centre convention; (0, 0) is OpenGL's."""
+    if camera.xi_m != 0:
+        raise ValueError("projection_matrix: the camera must be perspective (xi_m = 0)")
+    W, H = camera.width, camera.height
+    P = np.zeros((4, 4))
+    P[0, 0] = 2.0 * camera.fu / W
+    P[0, 2] = 1.0 - 2.0 * (camera.u0 + 0.5 + offset[0]) / W
+    P[1, 1] = 2.0 * camera.fv / H
+    P[1, 2] = 2.0 * (camera.v0 + 0.5 + offset[1]) / H - 1.0
+    P[2, 2] = -(far + near) / (far - near)
+    P[2, 3] = -2.0 * far * near / (far - near)
+    P[3, 2] = -1.0
+    return P.T.ravel().tolist()
+
+
+def supersampled(camera: CameraModel, k: int) -> CameraModel:
+    """The camera of a k times finer pixel grid: ``f_k = k f``, ``u0_k = k (u0 + 1/2) - 1/2``."""
+    return replace(
+        camera,
+        fu=k * camera.fu,
+        fv=k * camera.fv,
+        u0=k * (camera.u0 + 0.5) - 0.5,
+        v0=k * (camera.v0 + 0.5) - 0.5,
+        width=k * camera.width,
+        height=k * camera.height,
+    )
+
+
+class PerspectiveRenderer:
+    """Grayscale images of a pybullet scene through a pinhole camera, with TinyRenderer (CPU),
+    no shadows and a fixed light, supersampled ``k`` times per axis."""
+
+    def __init__(
+        self, camera: CameraModel, supersampling: int = 2, near: float = 0.05, far: float = 5.0
+    ) -> None:
+        if camera.xi_m != 0:
+            raise ValueError("PerspectiveRenderer: the camera must be perspective (xi_m = 0)")
+        if supersampling < 1:
+            raise ValueError("PerspectiveRenderer: supersampling must be a positive integer")
+        if not 0 < near < far:
+            raise ValueError("PerspectiveRenderer: need 0 < near < far")
+        self.camera = camera
+        self.supersampling = supersampling
+        self._fine = supersampled(camera, supersampling)
+        self._projection = projection_matrix(self._fine, near, far, TINY_RENDERER_OFFSET)
+
+    def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
+        """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame)."""
+        fine = self._fine
+        _, _, rgba, _, _ = p.getCameraImage(
+            fine.width,
+            fine.height,
+            viewMatrix=view_matrix(wMc),
+            projectionMatrix=self._projection,
+            shadow=0,
+            lightDirection=LIGHT_DIRECTION,
+            lightAmbientCoeff=LIGHT_AMBIENT,
+            lightDiffuseCoeff=LIGHT_DIFFUSE,
+            lightSpecularCoeff=LIGHT_SPECULAR,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=client,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(fine.height, fine.width, 4)
+        gray = cv2.cvtColor(rgba, cv2.COLOR_RGBA2GRAY)
+        if self.supersampling == 1:
+            return gray
+        size = (self.camera.width, self.camera.height)
+        return cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
