@@ -52,7 +52,7 @@ def image_centroid(camera: CameraModel, cMo: np.ndarray, centre_o: np.ndarray) -
 
 
 def looking_at_target(rng: np.random.Generator) -> np.ndarray:
-    """A camera pose oMc 0.45-1.0 m from a point near the target's centre, looking at it, its
+    """A camera pose oMc 0.55-1.0 m from a point near the target's centre, looking at it, its
     optical axis within 30 degrees of the target's normal, with a random roll."""
     aim = np.array([*rng.uniform(-0.02, 0.02, 2), 0.0])
     tilt = np.deg2rad(rng.uniform(0, 30))
@@ -61,7 +61,7 @@ def looking_at_target(rng: np.random.Generator) -> np.ndarray:
     oRc = oRc @ rotation([0.0, 0.0, roll])
     oMc = np.eye(4)
     oMc[:3, :3] = oRc
-    oMc[:3, 3] = aim - rng.uniform(0.45, 1.0) * oRc[:, 2]
+    oMc[:3, 3] = aim - rng.uniform(0.55, 1.0) * oRc[:, 2]
     return oMc
 
 
@@ -82,7 +82,7 @@ def centroid_errors(renderer, client: int, n_poses: int, seed: int) -> np.ndarra
 def test_urdf_matches_the_python_constants():
     root = ET.parse(TARGET_URDF).getroot()
     plate, *discs = root.find("link").findall("visual")
-    assert [float(s) for s in plate.find("geometry/box").get("size").split()] == [0.3, 0.3, 0.005]
+    assert [float(s) for s in plate.find("geometry/box").get("size").split()] == [0.35, 0.35, 0.005]
     assert [float(s) for s in plate.find("origin").get("xyz").split()] == [0, 0, -0.0025]
     centres = [[float(s) for s in d.find("origin").get("xyz").split()] for d in discs]
     np.testing.assert_allclose(centres, DISC_CENTRES_O)
@@ -97,8 +97,8 @@ def test_urdf_matches_the_python_constants():
         )
         np.testing.assert_allclose(np.linalg.norm(vertices, axis=1).max(), 1.0)
         np.testing.assert_allclose(vertices[:, 2], 0.0)
-    # the discs sit at the corners of a 0.20 m square centred on o, above the plate z = 0
-    np.testing.assert_allclose(np.abs(DISC_CENTRES_O[:, :2]), 0.1)
+    # the discs sit at the corners of a 0.25 m square centred on o, above the plate z = 0
+    np.testing.assert_allclose(np.abs(DISC_CENTRES_O[:, :2]), 0.125)
     assert np.all(DISC_CENTRES_O[:, 2] > 0)
 
 

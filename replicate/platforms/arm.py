@@ -6,7 +6,9 @@ for a velocity in the camera frame):
 
     v_e = eVc_hat v_c,    dq/dt = eJe(q)^-1 v_e,
 
-then either driven by pybullet's velocity motors with physics stepping (``dynamic``) or
+then either driven by pybullet's velocity motors, within the URDF's effort limits, with
+physics stepping under gravity and the exact MLCP solver (``dynamic``; replicate.bullet says
+why that solver) or
 integrated exactly, ``q <- q + dq/dt dt`` (``kinematic``). The camera that sees the scene
 sits at the *true* mounting, ``fMc = fMe(q) eMc``, with fMe read from pybullet's link state.
 """
@@ -16,10 +18,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from replicate import foxglove
+from replicate.bullet import connect, p
 from replicate.experiments import Experiment, ExperimentError
 from replicate.geometry import Array, inverse, transform_points
 from replicate.platforms.arm_config import ArmConfig
@@ -69,9 +71,7 @@ class Arm:
         self.eMc = config.true_eMc.M
         self.eVc_hat = twist_transform(config.believed_eMc.M)
         self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, config.q_seed)
-        self.client = p.connect(p.DIRECT)
-        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
-        p.setTimeStep(config.physics_dt, physicsClientId=self.client)
+        self.client = connect(config.physics_dt, gravity=True)
         self.robot = p.loadURDF(str(URDF_PATH), useFixedBase=True, physicsClientId=self.client)
         load_target(self.client, self.fMo)
         self.efforts = [

@@ -1,8 +1,8 @@
 """Rendered images of the target for the simulated eye-in-hand camera.
 
-The target (``urdf/target.urdf``): a white 0.30 x 0.30 x 0.005 m plate whose top face is the
+The target (``urdf/target.urdf``): a white 0.35 x 0.35 x 0.005 m plate whose top face is the
 plane z = 0 of the target frame o, with four black discs of radius ``DISC_RADIUS`` centred
-at ``DISC_CENTRES_O`` (frame o): the corners of a 0.20 m square centred on o, 0.2 mm above
+at ``DISC_CENTRES_O`` (frame o): the corners of a 0.25 m square centred on o, 0.2 mm above
 the plate (the centres of cylinders 0.2 mm thick floating 0.1 mm above it).
 """
 
@@ -12,10 +12,10 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from replicate.bullet import p
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
 from replicate.rendering.fisheye import FisheyeRenderer
@@ -24,7 +24,12 @@ from replicate.rendering.perspective import PerspectiveRenderer
 TARGET_URDF = str(Path(__file__).resolve().parents[2] / "urdf" / "target.urdf")
 DISC_RADIUS = 0.005
 DISC_CENTRES_O: Array = np.array(
-    [[0.1, 0.1, 0.0002], [-0.1, 0.1, 0.0002], [-0.1, -0.1, 0.0002], [0.1, -0.1, 0.0002]]
+    [
+        [0.125, 0.125, 0.0002],
+        [-0.125, 0.125, 0.0002],
+        [-0.125, -0.125, 0.0002],
+        [0.125, -0.125, 0.0002],
+    ]
 )
 
 

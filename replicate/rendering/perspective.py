@@ -26,9 +26,9 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
+from replicate.bullet import p
 from replicate.cameras import CameraModel
 from replicate.geometry import inverse
 
