@@ -26,9 +26,9 @@ SERVO_SCHEMA = {
     "properties": {
         "t": {"type": "number", "description": "simulated time (s)"},
         "k": {"type": "integer", "description": "control step"},
-        "s": NUMBER_ARRAY,
+        "s": {"type": ["array", "null"], "items": {"type": "number"}},
         "s_star": NUMBER_ARRAY,
-        "e": NUMBER_ARRAY,
+        "e": {"type": ["array", "null"], "items": {"type": "number"}},
         "v": {
             **NUMBER_ARRAY,
             "description": "v_c in the camera frame: vx vy vz (m/s) wx wy wz (rad/s)",

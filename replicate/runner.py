@@ -59,12 +59,22 @@ def _arm(exp: Experiment) -> tuple[Platform, Sensor, Measurement]:
             config.max_area_px,
         )  # fmt: skip
 
-    desired = platform.observe_desired()
+    try:  # both images are checked before the run, as one would on the real robot
+        desired = platform.observe_desired()
+        desired_measurement = _measured(sensor_from(desired), desired, "desired image")
+        sensor = sensor_from(_initial_truth(exp))
+        _measured(sensor, platform.observe(), "initial image")
+    except ExperimentError:
+        platform.close()
+        raise
+    return platform, sensor, desired_measurement
+
+
+def _measured(sensor: Sensor, obs: Observation, what: str) -> Measurement:
     try:
-        desired_measurement = sensor_from(desired).measure(desired)
+        return sensor.measure(obs)
     except LostFeature as exc:
-        raise ExperimentError(f"desired image: {exc}; check the desired pose") from None
-    return platform, sensor_from(_initial_truth(exp)), desired_measurement
+        raise ExperimentError(f"{what}: {exc}; choose a pose that shows every point") from None
 
 
 def build(exp: Experiment, features: str) -> Setup:

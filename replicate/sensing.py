@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
 from replicate.platforms.base import Observation
-from replicate.vision import DotTracker, TrackingError, detect_dots
+from replicate.vision import DotTracker, TrackingError, TrackingLost, detect_dots
 
 
 class LostFeature(Exception):
@@ -71,6 +73,21 @@ class ImageSensor:
         dots = detect_dots(obs.image, self.min_area_px, self.max_area_px)
         try:
             pixels = self.tracker.update(dots.centroids)
+        except TrackingLost as exc:
+            raise LostFeature(self._lost_message(exc)) from None
         except TrackingError as exc:
             raise LostFeature(str(exc)) from None
         return Measurement(pixels, self.camera.lift(pixels))
+
+    def _lost_message(self, exc: TrackingLost) -> str:
+        """Says which lost points were last seen within a gate of the border: they are
+        out of the image (a disc cut by the border is not measured)."""
+        last = self.tracker.positions[exc.points]
+        size = np.array([self.camera.width, self.camera.height]) - 1
+        gate = self.tracker.gate
+        at_border = ((last < gate) | (last > size - gate)).any(axis=1)
+        if not at_border.any():
+            return str(exc)
+        left = np.asarray(exc.points)[at_border]
+        seen = "; ".join(f"({u:.0f}, {v:.0f})" for u, v in last[at_border])
+        return f"point(s) {', '.join(map(str, left))} out of the image (at its border: {seen} px)"

@@ -86,7 +86,7 @@ def servo(
             meas = sensor.measure(obs)
         except LostFeature as exc:
             status, reason = "lost_feature", str(exc)
-            s = e = np.full(features.s_star.shape, np.nan)
+            s = e = np.full(features.s_star.shape, np.nan)  # logged as null
             cond_Lv = None
         else:
             s = features.value(meas.p_s)
@@ -115,9 +115,9 @@ def servo(
             {
                 "t": t,
                 "k": k,
-                "s": s.tolist(),
+                "s": None if status == "lost_feature" else s.tolist(),
                 "s_star": features.s_star.tolist(),
-                "e": e.tolist(),
+                "e": None if status == "lost_feature" else e.tolist(),
                 "v": v.tolist(),
                 "cond_Lv": None if cond_Lv is None else float(cond_Lv),
                 "status": status,
