@@ -1,4 +1,6 @@
-"""The command line: ``replicate list``, ``replicate run EXPERIMENT``.
+"""The command line: ``replicate list``, ``replicate run EXPERIMENT``, and the commands of
+the modules in ``COMMAND_MODULES`` (each has ``register(subparsers)``, which adds its
+parser with ``func`` set).
 
 Bad input ends with one line on stderr naming the problem and the fix, exit code 2.
 """
@@ -6,21 +8,20 @@ Bad input ends with one line on stderr naming the problem and the fix, exit code
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 from typing import NoReturn
 
 from replicate import __version__
+from replicate.errors import UsageError
 from replicate.experiments import ExperimentError, available, load, resolve
 from replicate.features import FEATURE_SETS
 from replicate.runner import OTHER_MINIMUM_M, run
 from replicate.servo import summary_lines
 
 EXIT_USAGE = 2
-
-
-class UsageError(Exception):
-    """Bad input that is the user's to fix."""
+COMMAND_MODULES: tuple[str, ...] = ()
 
 
 def cmd_list(_: argparse.Namespace) -> int:
@@ -71,6 +72,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="log file (default logs/<experiment>-<features>.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).register(sub)
     return top
 
 

@@ -183,3 +183,19 @@ def test_fisheye_centroids_over_random_poses(client, fisheye):
     errors = np.linalg.norm(centroid_errors(fisheye, client, 50, 2), axis=1)
     print(f"fish-eye: worst {errors.max():.3f} px, RMS {np.sqrt(np.mean(errors**2)):.3f} px")
     assert errors.max() < 0.25
+
+
+@pytest.mark.parametrize(("camera", "worst"), [(PERSPECTIVE, 0.03), (FISHEYE, 0.01)])
+def test_centroid_bias_of_a_disc_is_as_stated(camera, worst):
+    """The image of a disc is not centred on the image of its centre: over the random poses
+    of the tests above the area centroid lies at most 0.024 px (perspective) and 0.008 px
+    (fish-eye) from the projected centre (docs/rendering.md)."""
+    rng = np.random.default_rng(1)
+    bias = []
+    for _ in range(50):
+        cMo = inverse(looking_at_target(rng))
+        for centre in DISC_CENTRES_O:
+            projected = camera.project(transform_points(cMo, centre[None]))[0]
+            bias.append(np.linalg.norm(image_centroid(camera, cMo, centre) - projected))
+    print(f"{camera.kind}: centroid bias max {max(bias):.4f} px, mean {np.mean(bias):.4f} px")
+    assert 1e-4 < max(bias) < worst
