@@ -57,7 +57,7 @@ def measure(name: str, steps: int) -> tuple[Timings, float, int]:
         rec.write_image = timed(timings, "logging", rec.write_image)
         start = time.perf_counter()
         summary = servo(
-            setup.platform, setup.sensor, law, exp.stop, exp.control.dt, rec, None,
+            setup.platform, setup.sensor, law, exp.stop, exp.control, rec, None,
             image_every(exp),
         )  # fmt: skip
         total = time.perf_counter() - start

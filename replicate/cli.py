@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -40,14 +42,62 @@ def log_path(out: Path | None, name: str, features: str, several: bool) -> Path:
     return out.with_stem(f"{out.stem}-{features}") if several else out
 
 
+def check_writable(path: Path) -> None:
+    """Refuses, before any run and without creating anything, a log path that cannot be
+    written: an existing directory or read-only file, or a parent that is a file or not
+    writable."""
+    problem = None
+    if path.is_dir():
+        problem = "it is a directory"
+    elif path.exists():
+        problem = None if os.access(path, os.W_OK) else "the file is read-only"
+    else:
+        parent = path.parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            problem = f"{parent} is not a directory"
+        elif not os.access(parent, os.W_OK | os.X_OK):
+            problem = f"{parent} is not writable"
+    if problem:
+        raise UsageError(f"cannot write the log {path}: {problem}; choose another --out")
+
+
+class Interrupts:
+    """While entered, SIGINT (Ctrl-C) and SIGTERM are recorded instead of ending the
+    process; calling it gives the reason once one arrived, so the loop can stop cleanly."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __enter__(self) -> Interrupts:
+        self.received: signal.Signals | None = None
+        self._previous = [signal.signal(s, self._record) for s in self.SIGNALS]
+        return self
+
+    def _record(self, signum: int, _frame: object) -> None:
+        self.received = signal.Signals(signum)
+
+    def __call__(self) -> str | None:
+        return None if self.received is None else f"{self.received.name} received"
+
+    def __exit__(self, *_: object) -> None:
+        for s, handler in zip(self.SIGNALS, self._previous, strict=True):
+            signal.signal(s, handler)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     exp = resolve(args.experiment)
     sets = (args.features,) if args.features else exp.features
-    for features in sets:
-        path = log_path(args.out, exp.name, features, len(sets) > 1)
-        summary = run(exp, features, path, progress=not args.quiet)
-        print("\n".join(summary_lines(exp.name, features, summary, OTHER_MINIMUM_M)))
-        print(f"  log               {path}")
+    paths = [log_path(args.out, exp.name, features, len(sets) > 1) for features in sets]
+    for path in paths:
+        check_writable(path)
+    with Interrupts() as interrupts:
+        for features, path in zip(sets, paths, strict=True):
+            summary = run(exp, features, path, not args.quiet, interrupts)
+            print("\n".join(summary_lines(exp.name, features, summary, OTHER_MINIMUM_M)))
+            print(f"  log               {path}")
+            if interrupts.received is not None:  # the shell's convention: 128 + signal
+                return 128 + interrupts.received.value
     return 0
 
 

@@ -85,3 +85,12 @@ def control_law(
     """A ControlLaw whose desired matrix is L(s*, P*hat) at the desired unit vectors."""
     L_star = features.interaction(p_star, depths.ranges(p_star, true_ranges_star))
     return ControlLaw(features, gain, matrix, depths, L_star)
+
+
+def saturate(v_c: Array, max_v: float | None, max_w: float | None) -> tuple[Array, bool]:
+    """The velocity scaled down, direction kept, so that no translational component exceeds
+    ``max_v`` and no rotational one ``max_w`` (as ViSP's vpRobot::saturateVelocities), and
+    whether it was; None bounds nothing."""
+    bound = np.array([max_v or np.inf] * 3 + [max_w or np.inf] * 3)
+    ratio = float(np.max(np.abs(v_c) / bound))
+    return (v_c / ratio, True) if ratio > 1 else (v_c, False)

@@ -19,6 +19,7 @@ import numpy as np
 
 from replicate.cameras import CameraModel
 from replicate.control import DEPTHS, MATRICES
+from replicate.faults import Faults, parse_faults
 from replicate.features import FEATURE_SETS
 from replicate.geometry import Array, pose
 from replicate.platforms.arm_config import ARM_SECTIONS, parse_arm
@@ -57,8 +58,11 @@ class Table:
             raise ExperimentError(f"{self.where}.{key}: expected {name}, got {value!r}")
         return value
 
-    def positive(self, key: str, default: Any = _REQUIRED) -> float:
+    def positive(self, key: str, default: Any = _REQUIRED) -> Any:
+        """A positive number; an absent optional key gives its default (which may be None)."""
         value = self.get(key, float, default)
+        if value is None and key not in self.data:
+            return None
         if not value > 0:
             raise ExperimentError(f"{self.where}.{key} must be positive, got {value}")
         return value
@@ -118,6 +122,8 @@ class Control:
     depths: str  # one of DEPTHS
     depth_scale: Array  # a_i for depths = "scaled"
     pair: tuple[int, int]  # the point pair (i, j) of xi
+    max_v: float | None = None  # velocity saturation (m/s, per component), None: none
+    max_w: float | None = None  # (rad/s, per component)
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,7 @@ class Stop:
     divergence: float  # diverged when |e| > divergence |e0|
     singular_cond: float  # singular when cond(Lhat) > singular_cond
     in_image: bool  # a point leaving the image is lost
+    max_cond_Lv: float | None = None  # singular when cond(L_v) > max_cond_Lv (s_sp)
 
 
 @dataclass(frozen=True)
@@ -154,6 +161,7 @@ class Experiment:
     control: Control
     stop: Stop
     platform_config: Any = None  # the platform's own sections, parsed by its schema
+    faults: Faults = field(default_factory=Faults)  # measurement faults ([faults])
     source: str = ""  # the file it came from
 
     def to_json(self) -> str:
@@ -234,7 +242,7 @@ def _control(t: Table) -> Control:
         raise ExperimentError("control.pair: expected two different point indices in 0..2")
     control = Control(
         c.positive("gain"), c.positive("dt"), c.choice("matrix", MATRICES), depths, scale,
-        (pair[0], pair[1]),
+        (pair[0], pair[1]), c.positive("max_v", None), c.positive("max_w", None),
     )  # fmt: skip
     c.done()
     return control
@@ -247,7 +255,7 @@ def _stop(t: Table) -> Stop:
         raise ExperimentError("stop.max_steps must be a positive integer")
     stop = Stop(
         s.positive("tolerance"), max_steps, s.positive("divergence"),
-        s.positive("singular_cond"), s.get("in_image", bool),
+        s.positive("singular_cond"), s.get("in_image", bool), s.positive("max_cond_Lv", None),
     )  # fmt: skip
     s.done()
     return stop
@@ -287,8 +295,11 @@ def parse(data: dict[str, Any], source: str = "") -> Experiment:
         control=_control(t),
         stop=_stop(t),
         platform_config=platform_config,
+        faults=parse_faults(t),
         source=source,
     )
+    if exp.faults.blob is not None and platform != "arm":
+        raise ExperimentError("faults.blob needs rendered images: use it in a robot experiment")
     t.done()
     return exp
 

@@ -34,9 +34,10 @@ SERVO_SCHEMA = {
             "description": "v_c in the camera frame: vx vy vz (m/s) wx wy wz (rad/s)",
         },
         "cond_Lv": {"type": ["number", "null"]},
+        "saturated": {"type": "boolean", "description": "v was scaled down to its bounds"},
         "status": {"type": ["string", "null"], "description": "outcome, on the last message only"},
     },
-    "required": ["t", "k", "s", "s_star", "e", "v", "cond_Lv", "status"],
+    "required": ["t", "k", "s", "s_star", "e", "v", "cond_Lv", "saturated", "status"],
 }
 CAMERA_POSE_SCHEMA = {
     "title": "replicate.CameraPose",
@@ -71,6 +72,11 @@ POINTS_SCHEMA = {
             "type": "array",
             "items": NUMBER_ARRAY,
             "description": "unit vectors, camera frame",
+        },
+        "held": {
+            "type": "array",
+            "items": {"type": "integer"},
+            "description": "points not seen in this image, held at their last position",
         },
     },
     "required": ["t", "k", "pixels", "p_s"],

@@ -3,6 +3,7 @@ the servo loop with its log."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from tqdm import tqdm
 
 from replicate.control import ControlLaw, DepthModel, control_law, thales_depth
 from replicate.experiments import Experiment, ExperimentError
+from replicate.faults import FaultySensor
 from replicate.features import make_feature_set
 from replicate.geometry import inverse, transform_points
 from replicate.log import Recorder
@@ -55,8 +57,8 @@ def _arm(exp: Experiment) -> tuple[Platform, Sensor, Measurement]:
     def sensor_from(obs: Observation) -> ImageSensor:
         expected = exp.camera.project(obs.points_c)  # the user's initial click
         return ImageSensor(
-            exp.camera, DotTracker(expected, config.gate_px), config.min_area_px,
-            config.max_area_px,
+            exp.camera, DotTracker(expected, config.gate_px, config.max_missing_frames),
+            config.min_area_px, config.max_area_px,
         )  # fmt: skip
 
     try:  # both images are checked before the run, as one would on the real robot
@@ -86,6 +88,11 @@ def build(exp: Experiment, features: str) -> Setup:
         platform = FreeCamera(exp.points, exp.cdMo.M, exp.cdMc.M, exp.control.dt)
         sensor = ExactSensor(exp.camera, require_in_image=exp.stop.in_image)
         desired_measurement = sensor.measure(platform.observe_desired())
+    if exp.faults.any:
+        from replicate.rendering import DISC_RADIUS
+
+        rng = np.random.default_rng(exp.seed)
+        sensor = FaultySensor(sensor, exp.faults, rng, DISC_RADIUS if exp.platform == "arm" else 0)
     p_star = desired_measurement.p_s
     fs = make_feature_set(features, p_star, exp.control.pair)
     side = float(np.linalg.norm(exp.points[1] - exp.points[0]))
@@ -100,8 +107,15 @@ def image_every(exp: Experiment) -> int:
     return exp.platform_config.image_every if exp.platform == "arm" else 0
 
 
-def run(exp: Experiment, features: str, log_path: Path, progress: bool = False) -> RunSummary:
-    """One run of ``exp`` with ``features``, logged to ``log_path``."""
+def run(
+    exp: Experiment,
+    features: str,
+    log_path: Path,
+    progress: bool = False,
+    interrupted: Callable[[], str | None] | None = None,
+) -> RunSummary:
+    """One run of ``exp`` with ``features``, logged to ``log_path``; ``interrupted()``
+    (polled every step) ends it with status interrupted and its reason."""
     setup = build(exp, features)
     try:
         with (
@@ -118,8 +132,8 @@ def run(exp: Experiment, features: str, log_path: Path, progress: bool = False) 
                     bar.set_postfix_str(f"|e|={e_norm:.2e}")
 
             return servo(
-                setup.platform, setup.sensor, setup.law, exp.stop, exp.control.dt, recorder,
-                on_step, image_every(exp),
+                setup.platform, setup.sensor, setup.law, exp.stop, exp.control, recorder,
+                on_step, image_every(exp), interrupted,
             )  # fmt: skip
     finally:
         setup.platform.close()

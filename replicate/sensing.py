@@ -17,6 +17,10 @@ from replicate.geometry import Array
 from replicate.platforms.base import Observation
 from replicate.vision import DotTracker, TrackingError, TrackingLost, detect_dots
 
+BORDER_PX = 10.0
+"""A disc whose centre is this close to the border touches it (radius about 6 px, grown by
+the detector's 4 px margin and ring) and is not measured."""
+
 
 class LostFeature(Exception):
     """A servoed point could not be measured (behind the camera, outside the image, or no
@@ -25,10 +29,12 @@ class LostFeature(Exception):
 
 @dataclass(frozen=True)
 class Measurement:
-    """Pixels (n, 2) of the servoed points and their unit vectors p_s (n, 3)."""
+    """Pixels (n, 2) of the servoed points and their unit vectors p_s (n, 3); ``held``: the
+    points the tracker held at their last position (not seen in this image)."""
 
     pixels: Array
     p_s: Array
+    held: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -74,20 +80,20 @@ class ImageSensor:
         try:
             pixels = self.tracker.update(dots.centroids)
         except TrackingLost as exc:
-            raise LostFeature(self._lost_message(exc)) from None
+            raise LostFeature(self._lost_message(exc, obs)) from None
         except TrackingError as exc:
             raise LostFeature(str(exc)) from None
-        return Measurement(pixels, self.camera.lift(pixels))
+        return Measurement(pixels, self.camera.lift(pixels), self.tracker.held)
 
-    def _lost_message(self, exc: TrackingLost) -> str:
-        """Says which lost points were last seen within a gate of the border: they are
-        out of the image (a disc cut by the border is not measured)."""
-        last = self.tracker.positions[exc.points]
-        size = np.array([self.camera.width, self.camera.height]) - 1
-        gate = self.tracker.gate
-        at_border = ((last < gate) | (last > size - gate)).any(axis=1)
-        if not at_border.any():
+    def _lost_message(self, exc: TrackingLost, obs: Observation) -> str:
+        """The tracker's message, or, for points whose true centre projects within
+        ``BORDER_PX`` of the border (a disc cut by it is not measured), that they are out of
+        the image: a diagnosis for the log, from the simulator's truth (the controller
+        never sees it)."""
+        uv = self.camera.project(obs.points_c[exc.points])
+        out = ~self.camera.in_image(uv, margin=BORDER_PX)
+        if not out.any():
             return str(exc)
-        left = np.asarray(exc.points)[at_border]
-        seen = "; ".join(f"({u:.0f}, {v:.0f})" for u, v in last[at_border])
-        return f"point(s) {', '.join(map(str, left))} out of the image (at its border: {seen} px)"
+        left = ", ".join(str(i) for i in np.asarray(exc.points)[out])
+        at = "; ".join(f"({u:.0f}, {v:.0f})" for u, v in uv[out])
+        return f"point(s) {left} out of the image (centre at {at} px)"

@@ -17,14 +17,17 @@ import numpy as np
 
 from replicate import foxglove
 from replicate.cameras import CameraModel
-from replicate.control import ControlLaw
-from replicate.experiments import Stop
-from replicate.geometry import pose_error, theta_u
+from replicate.control import ControlLaw, saturate
+from replicate.experiments import Control, Stop
+from replicate.geometry import Array, pose_error, theta_u
 from replicate.log import Recorder
 from replicate.platforms.base import Observation, Platform
 from replicate.sensing import LostFeature, Measurement
 
-STATUSES = ("converged", "max_steps", "diverged", "singular", "lost_feature")
+STATUSES = (
+    "converged", "max_steps", "diverged", "singular", "lost_feature", "joint_limit",
+    "interrupted",
+)  # fmt: skip
 
 
 class Sensor(Protocol):
@@ -60,18 +63,35 @@ def _pose_payload(t: float, k: int, obs: Observation) -> dict:
     }
 
 
+def _outcome(
+    stop: Stop, e_norm: float, e0_norm: float, Lhat: Array, cond_Lv: float | None
+) -> tuple[str | None, str]:
+    """The stopping rule on one measured step: (status, reason), status None to go on."""
+    if not np.isfinite(e_norm) or e_norm > stop.divergence * e0_norm:
+        return "diverged", f"|e| = {e_norm:.3g} > {stop.divergence:g} |e0|"
+    if e_norm < stop.tolerance:
+        return "converged", f"|e| = {e_norm:.3g} < {stop.tolerance:g}"
+    if stop.max_cond_Lv is not None and cond_Lv is not None and cond_Lv > stop.max_cond_Lv:
+        return "singular", f"cond(L_v) = {cond_Lv:.3g} > {stop.max_cond_Lv:g}"
+    if (cond := float(np.linalg.cond(Lhat))) > stop.singular_cond:
+        return "singular", f"cond(Lhat) = {cond:.3g} > {stop.singular_cond:g}"
+    return None, ""
+
+
 def servo(
     platform: Platform,
     sensor: Sensor,
     law: ControlLaw,
     stop: Stop,
-    dt: float,
+    control: Control,
     recorder: Recorder,
     on_step: Callable[[int, float], None] | None = None,
     image_every: int = 1,
+    interrupted: Callable[[], str | None] | None = None,
 ) -> RunSummary:
-    """Run the control loop until ``stop`` says so; every step goes to ``recorder``, and
-    every ``image_every``-th image the platform rendered (0: none) with its calibration."""
+    """Run the control loop until ``stop`` says so, or ``interrupted()`` returns a reason;
+    every step goes to ``recorder``, and every ``image_every``-th image the platform
+    rendered (0: none) with its calibration."""
     features = law.features
     e0_norm: float | None = None
     max_v = max_w = 0.0
@@ -79,16 +99,14 @@ def servo(
     k, e_norm, reason = 0, float("nan"), ""
     obs = platform.observe()
     while True:
-        t = k * dt
+        t = k * control.dt
         status: str | None = None
-        v = np.zeros(6)
+        v, saturated, meas, cond_Lv = np.zeros(6), False, None, None
         try:
             meas = sensor.measure(obs)
         except LostFeature as exc:
             status, reason = "lost_feature", str(exc)
-            s = e = np.full(features.s_star.shape, np.nan)  # logged as null
-            cond_Lv = None
-        else:
+        if meas is not None:
             s = features.value(meas.p_s)
             e = features.error(s)
             e_norm = float(np.linalg.norm(e))
@@ -97,16 +115,16 @@ def servo(
             cond_Lv = features.cond_Lv(Lhat)
             if cond_Lv is not None:
                 conds.append(float(cond_Lv))
-            if not np.isfinite(e_norm) or e_norm > stop.divergence * e0_norm:
-                status, reason = "diverged", f"|e| = {e_norm:.3g} > {stop.divergence:g} |e0|"
-            elif e_norm < stop.tolerance:
-                status, reason = "converged", f"|e| = {e_norm:.3g} < {stop.tolerance:g}"
-            elif (cond := float(np.linalg.cond(Lhat))) > stop.singular_cond:
-                status, reason = "singular", f"cond(Lhat) = {cond:.3g} > {stop.singular_cond:g}"
-            else:
-                v = law.velocity(Lhat, e)
-                if k >= stop.max_steps:
-                    status, reason = "max_steps", f"{stop.max_steps} steps without converging"
+            status, reason = _outcome(stop, e_norm, e0_norm, Lhat, cond_Lv)
+        if status is None and obs.stop is not None:
+            status, reason = obs.stop
+        if status is None and interrupted is not None and (why := interrupted()):
+            status, reason = "interrupted", why
+        if status is None:
+            v, saturated = saturate(law.velocity(Lhat, e), control.max_v, control.max_w)
+            if k >= stop.max_steps:
+                status, reason = "max_steps", f"{stop.max_steps} steps without converging"
+                v = np.zeros(6)
         max_v = max(max_v, float(np.linalg.norm(v[:3])))
         max_w = max(max_w, float(np.linalg.norm(v[3:])))
         recorder.write(
@@ -115,21 +133,19 @@ def servo(
             {
                 "t": t,
                 "k": k,
-                "s": None if status == "lost_feature" else s.tolist(),
+                "s": None if meas is None else s.tolist(),
                 "s_star": features.s_star.tolist(),
-                "e": None if status == "lost_feature" else e.tolist(),
+                "e": None if meas is None else e.tolist(),
                 "v": v.tolist(),
                 "cond_Lv": None if cond_Lv is None else float(cond_Lv),
+                "saturated": saturated,
                 "status": status,
             },
         )
         recorder.write("/camera_pose", t, _pose_payload(t, k, obs))
-        if status != "lost_feature":
-            recorder.write(
-                "/points",
-                t,
-                {"t": t, "k": k, "pixels": meas.pixels.tolist(), "p_s": meas.p_s.tolist()},
-            )
+        if meas is not None:
+            points = {"t": t, "k": k, "pixels": meas.pixels.tolist(), "p_s": meas.p_s.tolist()}
+            recorder.write("/points", t, {**points, "held": list(meas.held)})
         for topic, (schema, payload) in obs.telemetry.items():
             recorder.write(topic, t, payload, schema)
         if obs.image is not None and image_every and k % image_every == 0:

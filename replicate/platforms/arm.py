@@ -27,6 +27,7 @@ from replicate.geometry import Array, inverse, transform_points
 from replicate.platforms.arm_config import ArmConfig
 from replicate.platforms.base import Observation
 from replicate.platforms.kinematics import (
+    JOINT_LIMITS,
     URDF_PATH,
     eJe,
     inverse_kinematics,
@@ -143,7 +144,21 @@ class Arm:
                 ),
             ),
         }
-        return self._observation(fMc, telemetry)
+        obs = self._observation(fMc, telemetry)
+        obs.stop = self._joint_limit(q)
+        return obs
+
+    def _joint_limit(self, q: Array) -> tuple[str, str] | None:
+        """("joint_limit", reason) when a joint is within arm.joint_margin_deg of a limit."""
+        margin = np.degrees(np.minimum(q - JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1] - q))
+        near = np.flatnonzero(margin < self.config.joint_margin_deg)
+        if not len(near):
+            return None
+        joints = ", ".join(
+            f"{j + 1} at {np.degrees(q[j]):.1f} deg ({margin[j]:.2f} deg from its limit)"
+            for j in near
+        )
+        return "joint_limit", f"joint {joints} < {self.config.joint_margin_deg:g} deg"
 
     def observe_desired(self) -> Observation:
         """The view from the desired pose (teach by showing), rendered without moving the arm."""

@@ -33,6 +33,8 @@ class ArmConfig:
     gate_px: float  # the tracker's search radius around a point's last position
     min_area_px: float  # the dot detector's blob-area bounds
     max_area_px: float
+    max_missing_frames: int = 0  # frames a point may go unseen, held at its last position
+    joint_margin_deg: float = 2.0  # a joint closer than this to its limit stops the run
 
 
 def parse_arm(t: Table) -> ArmConfig:
@@ -61,7 +63,11 @@ def parse_arm(t: Table) -> ArmConfig:
         gate_px=vision.positive("gate_px"),
         min_area_px=vision.positive("min_area_px"),
         max_area_px=vision.positive("max_area_px"),
+        max_missing_frames=vision.get("max_missing_frames", int, 0),
+        joint_margin_deg=arm.positive("joint_margin_deg", 2.0),
     )
+    if config.max_missing_frames < 0:
+        raise ExperimentError("vision.max_missing_frames must be >= 0")
     for table in (arm, hand_eye, vision):
         table.done()
     return config

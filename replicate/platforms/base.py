@@ -22,6 +22,8 @@ class Observation:
     image: NDArray[np.uint8] | None = None
     telemetry: dict[str, tuple[dict[str, Any], dict[str, Any]]] = field(default_factory=dict)
     """Extra channels of the platform: topic -> (JSON schema, payload)."""
+    stop: tuple[str, str] | None = None
+    """(status, reason) when the platform cannot go on (a joint at its limit)."""
 
 
 class Platform(Protocol):

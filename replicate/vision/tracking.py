@@ -6,7 +6,9 @@ initial pose). Each frame, point i takes the one detection j within its gate,
 ``|d_j - u_i| <= gate`` about its last position. It never guesses: a point with no detection
 in its gate is lost (``TrackingLost``); a point with two detections in its gate, or a
 detection in the gates of two points, is ambiguous (``TrackingAmbiguous``, checked first).
-On failure the tracked positions are left as they were.
+With ``max_missing`` > 0 a point without a detection is held at its last position for up
+to that many consecutive frames (a short occlusion) before it is lost. On failure the
+tracked positions are left as they were.
 """
 
 from __future__ import annotations
@@ -36,14 +38,20 @@ class TrackingAmbiguous(TrackingError):
 class DotTracker:
     """Nearest-detection tracking of n points (module docstring); ``gate`` in px."""
 
-    def __init__(self, initial_uv: ArrayLike, gate: float) -> None:
+    def __init__(self, initial_uv: ArrayLike, gate: float, max_missing: int = 0) -> None:
         initial_uv = np.asarray(initial_uv, dtype=float)
         if initial_uv.ndim != 2 or initial_uv.shape[1] != 2 or len(initial_uv) == 0:
             raise ValueError("DotTracker: initial_uv must have shape (n, 2), n >= 1")
         if gate <= 0:
             raise ValueError("DotTracker: the gate must be positive")
+        if max_missing < 0:
+            raise ValueError("DotTracker: max_missing must be >= 0")
         self._uv = initial_uv.copy()
         self.gate = float(gate)
+        self.max_missing = max_missing
+        self._missing = np.zeros(len(initial_uv), dtype=int)
+        self.held: tuple[int, ...] = ()
+        """The points held at their last position by the last update (no detection)."""
 
     @property
     def positions(self) -> Array:
@@ -64,10 +72,15 @@ class DotTracker:
                 f"tracking: points {ambiguous} have ambiguous detections within {self.gate:g} px",
                 ambiguous,
             )
-        lost = np.flatnonzero(per_point == 0).tolist()
+        found = per_point == 1
+        missing = np.where(found, 0, self._missing + 1)
+        lost = np.flatnonzero(missing > self.max_missing).tolist()
         if lost:
+            held = f" for more than {self.max_missing} frame(s)" if self.max_missing else ""
             raise TrackingLost(
-                f"tracking: points {lost} have no detection within {self.gate:g} px", lost
+                f"tracking: points {lost} have no detection within {self.gate:g} px{held}", lost
             )
-        self._uv = detections[np.argmax(in_gate, axis=1)]
+        self._missing = missing
+        self._uv[found] = detections[np.argmax(in_gate[found], axis=1)]
+        self.held = tuple(np.flatnonzero(~found).tolist())
         return self._uv.copy()
