@@ -199,3 +199,17 @@ def test_centroid_bias_of_a_disc_is_as_stated(camera, worst):
             bias.append(np.linalg.norm(image_centroid(camera, cMo, centre) - projected))
     print(f"{camera.kind}: centroid bias max {max(bias):.4f} px, mean {np.mean(bias):.4f} px")
     assert 1e-4 < max(bias) < worst
+
+
+def test_the_target_loads_in_a_second_urdf_parser(client):
+    """yourdfpy reads the same plate and discs as pybullet renders."""
+    import yourdfpy
+
+    target = yourdfpy.URDF.load(TARGET_URDF, load_meshes=False)
+    (link,) = target.robot.links
+    plate, *discs = link.visuals
+    np.testing.assert_allclose(plate.geometry.box.size, [0.35, 0.35, 0.005])
+    np.testing.assert_allclose([d.origin[:3, 3] for d in discs], DISC_CENTRES_O)
+    body = p.getBodyUniqueId(0, physicsClientId=client)  # the fixture's only body
+    assert p.getNumJoints(body, physicsClientId=client) == 0
+    assert len(p.getVisualShapeData(body, physicsClientId=client)) == 5
