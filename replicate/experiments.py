@@ -91,7 +91,7 @@ class Table:
         if unknown:
             where = f"{self.where}: " if self.where else ""
             raise ExperimentError(
-                f"{where}unknown key '{unknown[0]}'; remove it or check its spelling"
+                f"{where}unknown key {unknown[0]!r}; remove it or check its spelling"
             )
 
 

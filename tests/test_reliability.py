@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
+from replicate.analysis import LogError, load_log
 from replicate.analysis.load import read_messages
 from replicate.experiments import EXPERIMENTS_DIR, ExperimentError, Pose, parse, resolve
 from replicate.faults import Blob, Faults, Hide
@@ -77,6 +78,17 @@ def test_sigint_and_sigterm_finish_the_log_with_status_interrupted(tmp_path, sig
     assert servo[-1]["status"] == "interrupted"
     assert 0 < servo[-1]["k"] < 2316
     assert [m["k"] for m in servo] == list(range(len(servo)))
+
+
+def test_sigkill_leaves_a_log_that_loads_up_to_its_last_chunk(tmp_path):
+    proc, log = start_run(tmp_path)
+    proc.kill()
+    proc.communicate(timeout=60)
+    loaded = load_log(log)
+    assert loaded.truncated and loaded.messages > 100
+    k = loaded.frames["/servo"]["k"].to_numpy()
+    assert (k == np.arange(len(k))).all()  # every step up to the cut, none missing
+    assert loaded.metadata["experiment"]["name"] == "A7"
 
 
 def test_unwritable_output_is_refused_before_the_run(tmp_path):
@@ -241,3 +253,50 @@ def test_fuzzed_experiment_files_give_an_experiment_error_or_an_experiment(data)
         parse(doc)
     except ExperimentError as exc:
         assert "\n" not in str(exc)
+
+
+# --- truncated and corrupted logs ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_log(tmp_path_factory) -> bytes:
+    exp = resolve("A4")
+    log = tmp_path_factory.mktemp("small") / "a4.mcap"
+    run(replace(exp, stop=replace(exp.stop, max_steps=300)), "sp", log)
+    return log.read_bytes()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+          HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(data=st.data())
+def test_corrupted_logs_load_or_give_a_log_error(small_log, tmp_path, data):
+    """Cut anywhere, or bytes overwritten anywhere: a Log (truncated when cut) or a
+    one-line LogError, never another exception."""
+    raw = bytearray(small_log)
+    if data.draw(st.booleans()):
+        raw = raw[: data.draw(st.integers(0, len(raw)))]
+    for _ in range(data.draw(st.integers(0, 4))):
+        if raw:
+            raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    path = tmp_path / "bad.mcap"
+    path.write_bytes(bytes(raw))
+    try:
+        loaded = load_log(path)
+    except LogError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert loaded.messages >= 0
+
+
+@pytest.mark.parametrize("cut", [0.0, 0.3, 0.7, 0.999])
+def test_analyze_a_cut_or_garbled_log_is_a_line_or_a_row(small_log, tmp_path, cut):
+    cut_log = tmp_path / "cut.mcap"
+    cut_log.write_bytes(small_log[: int(len(small_log) * cut)])
+    garbled = tmp_path / "garbled.mcap"
+    garbled.write_bytes(small_log[:8] + bytes(len(small_log) - 8))  # magic, then zeros
+    for path in (cut_log, garbled):
+        result = cli("analyze", str(path))
+        assert "Traceback" not in result.stderr
+        assert result.returncode in (0, 2)
+        if result.returncode == 2:
+            assert len(result.stderr.strip().splitlines()) == 1

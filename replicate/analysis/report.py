@@ -1,0 +1,159 @@
+"""The replication report: one self-contained HTML page (figures embedded as base64 PNG).
+
+For each experiment: what the paper reports (``exp.paper``), what the runs measured (the
+rows of ``metrics.analyze``), a pass or fail for each claim of ``[paper.claims]`` with the
+bound it was checked against (``claims``), and the runs side by side (``plots.comparison``).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from replicate import __version__
+from replicate.analysis import plots
+from replicate.analysis.claims import Claim, check
+from replicate.analysis.load import Log, load_logs
+from replicate.analysis.metrics import formatted, table
+from replicate.errors import UsageError
+from replicate.experiments import Experiment
+from replicate.runner import run
+
+STYLE = """
+body { font-family: sans-serif; max-width: 1300px; margin: 2em auto; color: #222; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }
+th { background: #eee; }
+td.pass { background: #d9f2d9; } td.fail { background: #f7d4d4; } td.none { background: #eee; }
+.paper { background: #f6f6ff; border-left: 4px solid #88a; padding: 0.5em 1em; }
+img { max-width: 100%; }
+"""
+VERDICT = {True: ("pass", "PASS"), False: ("fail", "FAIL"), None: ("none", "not checked")}
+
+
+@dataclass
+class Section:
+    """One experiment in the report: its definition, its runs' logs and their rows."""
+
+    exp: Experiment
+    logs: list[Log]
+    rows: pd.DataFrame
+
+    @property
+    def claims(self) -> list[tuple[str, Claim]]:
+        """(feature set, claim) for every claim the paper makes about these runs."""
+        out = []
+        for log, row in zip(self.logs, self.rows.to_dict("records"), strict=True):
+            for name in self.exp.paper.claims.get(log.features, []):
+                out.append((log.features, check(name, row)))
+        return out
+
+
+def log_paths(exp: Experiment, folder: Path) -> list[Path]:
+    """Where ``replicate run`` puts the logs of ``exp``: folder/<name>-<features>.mcap."""
+    return [folder / f"{exp.name}-{features}.mcap" for features in exp.features]
+
+
+def existing_logs(experiments: Sequence[Experiment], folder: Path) -> list[Section]:
+    """The sections from logs already in ``folder``; a missing one is a usage error."""
+    sections = []
+    for exp in experiments:
+        paths = log_paths(exp, folder)
+        for path in paths:
+            if not path.is_file():
+                raise UsageError(
+                    f"no log {path} for {exp.name}; run `replicate report {exp.name}` "
+                    "without --logs, or `replicate run` it into that folder"
+                )
+        logs = load_logs(paths)
+        sections.append(Section(exp, logs, table(logs)))
+    return sections
+
+
+def run_experiments(experiments: Sequence[Experiment], folder: Path) -> list[Section]:
+    """Run every feature set of every experiment into ``folder``, a progress bar over runs."""
+    runs = [(exp, path) for exp in experiments for path in log_paths(exp, folder)]
+    with tqdm(total=len(runs), desc="report", unit="run", disable=None) as bar:
+        for exp, path in runs:
+            features = path.stem.rsplit("-", 1)[1]
+            bar.set_postfix_str(f"{exp.name} s_{features}")
+            run(exp, features, path, progress=False)
+            bar.update(1)
+    return existing_logs(experiments, folder)
+
+
+def _png(section: Section) -> str:
+    buffer = io.BytesIO()
+    plots.comparison(section.logs).savefig(buffer, format="png", dpi=72)
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def _rows_html(rows: pd.DataFrame) -> str:
+    return formatted(rows).to_html(index=False, border=0, classes="rows")
+
+
+def _claims_html(claims: Iterable[tuple[str, str, Claim]], show_experiment: bool) -> str:
+    """A table of (experiment, feature set, claim) with their verdicts."""
+    first = "<th>experiment</th>" if show_experiment else ""
+    lines = [
+        f"<table><tr>{first}<th>set</th><th>claim</th><th>criterion</th>"
+        "<th>measured</th><th>verdict</th></tr>"
+    ]
+    for name, features, c in claims:
+        css, word = VERDICT[c.passed]
+        cell = f'<td><a href="#{html.escape(name)}">{html.escape(name)}</a></td>'
+        lines.append(
+            f"<tr>{cell if show_experiment else ''}<td>s_{features}</td>"
+            f"<td>{html.escape(c.name)}</td><td>{html.escape(c.criterion)}</td>"
+            f'<td>{html.escape(c.measured)}</td><td class="{css}">{word}</td></tr>'
+        )
+    return "\n".join([*lines, "</table>"])
+
+
+def _section_html(s: Section) -> str:
+    p = s.exp.paper
+    return f"""
+<section id="{html.escape(s.exp.name)}">
+<h2>{html.escape(s.exp.name)}: {html.escape(s.exp.title)}</h2>
+<div class="paper"><b>The paper</b> (section {html.escape(p.section)}, {html.escape(p.figure)})
+reports: {html.escape(p.reports)}</div>
+<h3>Measured</h3>
+{_rows_html(s.rows)}
+<h3>Claims</h3>
+{_claims_html(((s.exp.name, f, c) for f, c in s.claims), show_experiment=False)}
+<h3>Figures</h3>
+<img alt="{html.escape(s.exp.name)} figures" src="data:image/png;base64,{_png(s)}">
+</section>"""
+
+
+def report_html(sections: Sequence[Section]) -> str:
+    """The whole report as one HTML document."""
+    everything = [(s.exp.name, f, c) for s in sections for f, c in s.claims]
+    checked = [c for _, _, c in everything if c.passed is not None]
+    passed = sum(bool(c.passed) for c in checked)
+    all_rows = pd.concat([s.rows for s in sections], ignore_index=True)
+    toc = " · ".join(f'<a href="#{s.exp.name}">{s.exp.name}</a>' for s in sections)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>Replication report: three-point visual servoing</title><style>{STYLE}</style></head>
+<body>
+<h1>Replication report</h1>
+<p>Tatsambon Fomena, Tahri, Chaumette, <i>Distance-Based and Orientation-Based Visual
+Servoing From Three Points</i>, IEEE T-RO 27(2), 2011; fomena-vs-replicator
+{html.escape(__version__)}. {len(all_rows)} runs; {passed} of {len(checked)} checked claims
+pass.</p>
+<p>{toc}</p>
+<h2>All runs</h2>
+{_rows_html(all_rows)}
+<h2>All claims</h2>
+{_claims_html(everything, show_experiment=True)}
+{"".join(_section_html(s) for s in sections)}
+</body></html>
+"""

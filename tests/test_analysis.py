@@ -1,0 +1,207 @@
+"""The analysis of logs: its figures against the same quantities recomputed here with plain
+numpy from ``read_messages``, logs cut short (by bytes and by killing the process), and
+bad files answered with one line and exit code 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from mcap.writer import Writer
+
+from replicate.analysis import analyze, load_log
+from replicate.analysis.load import read_messages
+from replicate.cli import main
+from replicate.errors import UsageError
+
+
+def replicate(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def recomputed(log: Path) -> dict[str, float]:
+    """The figures of a run from its raw messages, independently of replicate.analysis."""
+    servo = read_messages(log, "/servo")
+    poses = read_messages(log, "/camera_pose")
+    pixels = np.array([m["pixels"] for m in read_messages(log, "/points")])  # (n, 3, 2)
+    t = np.array([m["t"] for m in servo])
+    e = np.array([np.linalg.norm(m["e"]) for m in servo])
+    first = int(np.argmax(e <= 0.01 * e[0]))
+    assert e[first] <= 0.01 * e[0]
+    c = np.array([p["translation"] for p in poses])
+    chord = np.linalg.norm(c[-1] - c[0])
+    deviation = 0.0
+    for i in range(3):
+        a, b = pixels[0, i], pixels[-1, i]
+        for m in pixels[:, i]:
+            # distance to the segment [a, b]: to the line inside it, to an end outside it
+            along = np.dot(m - a, b - a) / np.dot(b - a, b - a)
+            if 0 <= along <= 1:
+                ab, am = b - a, m - a
+                d = abs(ab[0] * am[1] - ab[1] * am[0]) / np.linalg.norm(ab)
+            else:
+                d = min(np.linalg.norm(m - a), np.linalg.norm(m - b))
+            deviation = max(deviation, d)
+    v = np.array([m["v"] for m in servo])
+    conds = [m["cond_Lv"] for m in servo if m["cond_Lv"] is not None]
+    return {
+        "steps": servo[-1]["k"],
+        "t_1pct_s": t[first],
+        "final_e": e[-1],
+        "final_translation_mm": 1e3 * np.linalg.norm(poses[-1]["translation"]),
+        "final_rotation_deg": np.degrees(np.linalg.norm(poses[-1]["theta_u"])),
+        "max_v_m_s": np.linalg.norm(v[:, :3], axis=1).max(),
+        "max_w_rad_s": np.linalg.norm(v[:, 3:], axis=1).max(),
+        "max_cond_Lv": max(conds) if conds else np.nan,
+        "path_ratio": np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1)) / chord,
+        "image_deviation_px": deviation,
+    }
+
+
+@pytest.mark.parametrize(("name", "features"), [("A5", "sp"), ("A5", "pp"), ("A4", "sp")])
+def test_analysis_agrees_with_the_log_recomputed(shipped_runs, name, features):
+    summary, log = shipped_runs(name, features)
+    row = analyze(load_log(log))
+    expected = recomputed(log)
+    assert row["outcome"] == summary.status == "converged"
+    assert row["experiment"] == name and row["features"] == features
+    assert row["camera"] == "perspective" and not row["truncated"]
+    for key, value in expected.items():
+        assert row[key] == pytest.approx(value, rel=1e-9, abs=1e-12, nan_ok=True), key
+    # and the run's own end-of-run summary
+    assert row["steps"] == summary.steps
+    assert row["final_e"] == pytest.approx(summary.final_error, rel=1e-12)
+    assert row["final_translation_mm"] == pytest.approx(1e3 * summary.final_translation_m)
+    assert row["max_v_m_s"] == pytest.approx(summary.max_v)
+
+
+def test_frames_hold_every_field_under_a_flat_name(shipped_runs):
+    _, log = shipped_runs("A2", "pp")
+    loaded = load_log(log)
+    servo, pose, points = (loaded.frames[t] for t in ("/servo", "/camera_pose", "/points"))
+    raw = read_messages(log, "/servo")
+    assert loaded.messages == 3 * len(raw) and loaded.metadata["experiment"]["name"] == "A2"
+    assert np.array_equal(servo[[f"e{i}" for i in range(1, 7)]], [m["e"] for m in raw])
+    assert np.array_equal(servo[["vx", "vy", "vz", "wx", "wy", "wz"]], [m["v"] for m in raw])
+    assert servo["cond_Lv"].isna().all() and servo["status"].iloc[-1] == "converged"
+    raw_pose = read_messages(log, "/camera_pose")[-1]
+    assert list(pose.iloc[-1][["tx", "ty", "tz"]]) == raw_pose["translation"]
+    assert pose.iloc[-1]["Z2"] == raw_pose["points"][2][2]
+    raw_points = read_messages(log, "/points")[7]
+    assert points.iloc[7][["u1", "v1"]].tolist() == raw_points["pixels"][1]
+    assert points.iloc[7]["ps2z"] == raw_points["p_s"][2][2]
+
+
+def test_robot_frames_and_feature_set(shipped_runs):
+    _, log = shipped_runs("B5", "sp")
+    loaded = load_log(log)
+    assert loaded.camera == "unified" and loaded.features == "sp"
+    joints, tf = loaded.frames["/joints"], loaded.frames["/tf"]
+    raw = read_messages(log, "/joints")
+    assert np.array_equal(joints[[f"q{i}" for i in range(1, 7)]], [m["q"] for m in raw])
+    assert {"camera_tx", "camera_qw", "target_tz", "desired_camera_qx"} <= set(tf.columns)
+    assert len(loaded.frames["/image"]) == len(loaded.frames["/camera_calibration"])
+    assert (loaded.frames["/camera_calibration"]["fx"] == 722.91).all()
+
+
+def test_a_log_cut_at_any_byte_loads_and_says_what_it_recovered(shipped_runs, tmp_path, capsys):
+    _, log = shipped_runs("A4", "sp")
+    data = log.read_bytes()
+    full = load_log(log).messages
+    recovered = []
+    for offset in (8, 100, 3000, len(data) // 4, len(data) // 2, len(data) - 40, len(data) - 1):
+        cut = tmp_path / f"cut-{offset}.mcap"
+        cut.write_bytes(data[:offset])
+        loaded = load_log(cut)
+        assert loaded.truncated
+        assert sum(len(df) for df in loaded.frames.values()) == loaded.messages
+        row = analyze(loaded)
+        assert row["outcome"] == "truncated" and row["messages"] == loaded.messages
+        recovered.append(loaded.messages)
+        assert main(["analyze", str(cut)]) == 0
+        assert "truncated" in capsys.readouterr().out
+    assert recovered == sorted(recovered) and 0 < recovered[3] < full
+    assert recovered[-2] == recovered[-1] == full  # only the summary was lost
+
+
+def test_a_cut_log_plots_what_it_recovered(shipped_runs, tmp_path, capsys):
+    _, log = shipped_runs("A4", "pp")
+    data = log.read_bytes()
+    half, early = tmp_path / "half.mcap", tmp_path / "early.mcap"
+    half.write_bytes(data[: len(data) // 2])
+    early.write_bytes(data[:3000])  # the metadata, no message
+    assert main(["plot", str(half), "--out", str(tmp_path / "figures")]) == 0
+    assert len(list((tmp_path / "figures").glob("half-*.png"))) == 5
+    assert main(["plot", str(early), "--out", str(tmp_path / "figures")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "nothing to plot" in err
+
+
+def test_a_killed_run_leaves_a_log_that_loads(tmp_path):
+    """B1 writes a chunk every few steps; killed in mid-run, its log has no footer."""
+    log = tmp_path / "killed.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "replicate.cli", "run", "1", "--quiet", "--out", str(log)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline:
+        if log.exists() and log.stat().st_size > 200_000:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    loaded = load_log(log)
+    row = analyze(loaded)
+    assert loaded.truncated and loaded.messages > 0 and row["outcome"] == "truncated"
+    assert row["experiment"] == "B1" and row["steps"] > 0
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "folder", "mcap without metadata", "empty"])
+def test_analyze_a_bad_file_is_one_line_and_exit_2(tmp_path, kind):
+    path = tmp_path / "bad.mcap"
+    if kind == "text":
+        path.write_text("not a log\n")
+    elif kind == "folder":
+        path.mkdir()
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "mcap without metadata":
+        with path.open("wb") as f:
+            writer = Writer(f)
+            writer.start()
+            writer.finish()
+    result = replicate("analyze", str(path))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert str(path) in result.stderr
+    if kind != "missing":
+        with pytest.raises(UsageError):
+            load_log(path)
+
+
+def test_analyze_writes_csv_parquet_and_json(shipped_runs, tmp_path):
+    logs = [str(shipped_runs("A1", f)[1]) for f in ("sp", "pp")]
+    out = {kind: tmp_path / "out" / f"table.{kind}" for kind in ("csv", "parquet", "json")}
+    result = replicate("analyze", *logs, *(f"--{k}={p}" for k, p in out.items()))
+    assert result.returncode == 0, result.stderr
+    csv, parquet = pd.read_csv(out["csv"]), pd.read_parquet(out["parquet"])
+    records = json.loads(out["json"].read_text())
+    assert list(csv["features"]) == list(parquet["features"]) == ["sp", "pp"]
+    assert [r["experiment"] for r in records] == ["A1", "A1"]
+    assert parquet["max_v_m_s"].iloc[0] < 1e-9 < parquet["max_v_m_s"].iloc[1]
+    table = replicate("analyze", *logs)
+    assert table.returncode == 0 and len(table.stdout.splitlines()) == 3

@@ -1,0 +1,154 @@
+"""The report over every shipped experiment (from the session's runs, shared with the other
+tests), every figure type rendered, the report's own runs, and the claims' bounds."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+
+from replicate.analysis import plots
+from replicate.analysis.claims import CHECKS, STRAIGHT_REL, check
+from replicate.cli import main
+from replicate.experiments import available, load
+
+EXPERIMENTS = [load(p) for p in available()]
+
+
+@pytest.fixture(scope="session")
+def all_logs(shipped_runs) -> Path:
+    """The folder holding <name>-<features>.mcap of every shipped experiment's runs."""
+    folders = {shipped_runs(exp.name, f)[1].parent for exp in EXPERIMENTS for f in exp.features}
+    assert len(folders) == 1
+    return folders.pop()
+
+
+@pytest.fixture(scope="session")
+def report(all_logs, tmp_path_factory) -> str:
+    out = tmp_path_factory.mktemp("report") / "report.html"
+    assert main(["report", "--logs", str(all_logs), "--out", str(out)]) == 0
+    return out.read_text()
+
+
+def sections(page: str) -> dict[str, str]:
+    return dict(re.findall(r'<section id="(\w+)">(.*?)</section>', page, re.S))
+
+
+def decoded_pngs(page: str) -> list:
+    return [
+        matplotlib.image.imread(io.BytesIO(base64.b64decode(data)), format="png")
+        for data in re.findall(r'src="data:image/png;base64,([^"]+)"', page)
+    ]
+
+
+def test_report_has_every_experiment_with_its_table_claims_and_figures(report):
+    found = sections(report)
+    assert list(found) == [exp.name for exp in EXPERIMENTS]
+    for exp in EXPERIMENTS:
+        body = found[exp.name]
+        assert html.escape(exp.paper.reports) in body  # what the paper reports
+        for features in exp.features:  # its measured row
+            assert re.search(rf"<td>{exp.name}</td>\s*<td>{features}</td>", body), exp.name
+        for features, names in exp.paper.claims.items():
+            for name in names:
+                assert f"<td>s_{features}</td><td>{name}</td>" in body, (exp.name, name)
+        (figure,) = decoded_pngs(body)
+        height, width, _ = figure.shape
+        assert width >= 400 * len(exp.features) and height > 1000
+        assert figure.std() > 0.05  # not a blank image
+    assert 'src="http' not in report and "<script" not in report  # self-contained
+
+
+def test_report_states_a_verdict_for_every_claim(report):
+    verdicts = re.findall(r'<td class="(pass|fail|none)">', report)
+    claims = sum(len(n) for exp in EXPERIMENTS for n in exp.paper.claims.values())
+    assert len(verdicts) == 2 * claims  # the summary table and the sections
+    assert "none" not in verdicts  # every shipped claim has a check
+
+
+def test_report_runs_the_experiments_it_is_given(tmp_path):
+    out = tmp_path / "r.html"
+    result = subprocess.run(
+        [sys.executable, "-m", "replicate.cli", "report", "A4", "--log-dir", str(tmp_path),
+         "--out", str(out)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "A4-sp.mcap").is_file() and (tmp_path / "A4-pp.mcap").is_file()
+    assert list(sections(out.read_text())) == ["A4"]
+
+
+def test_report_from_a_folder_without_the_logs_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["report", "A2", "--logs", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "A2-sp.mcap" in err
+
+
+@pytest.mark.parametrize("fmt", ["png", "svg", "pdf"])
+def test_plot_renders_every_figure_type(shipped_runs, tmp_path, fmt):
+    logs = [shipped_runs("A2", f)[1] for f in ("sp", "pp")] + [shipped_runs("B5", "sp")[1]]
+    assert main(["plot", *map(str, logs), "--out", str(tmp_path), "--format", fmt]) == 0
+    expected = {f"{log.stem}-{kind}.{fmt}" for log in logs for kind in plots.SINGLE}
+    expected.add(f"A2-comparison.{fmt}")
+    assert {p.name for p in tmp_path.iterdir()} == expected
+    assert set(plots.FIGURE_KINDS) == {*plots.SINGLE, "comparison"}
+    signature = {"png": b"\x89PNG", "svg": b"<?xml", "pdf": b"%PDF"}[fmt]
+    for name in expected:
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(signature) and len(data) > 10_000, name
+    if fmt == "png":
+        image = matplotlib.image.imread(tmp_path / "B5-sp-image.png")
+        assert image.std() > 0.02
+
+
+def row(**changes) -> dict:
+    base = {
+        "outcome": "converged", "final_translation_mm": 0.5, "final_rotation_deg": 0.05,
+        "final_e": 1e-7, "max_v_m_s": 1e-3, "image_deviation_px": 3.0,
+        "image_deviation_rel": STRAIGHT_REL,
+    }  # fmt: skip
+    return base | changes
+
+
+@pytest.mark.parametrize(
+    ("name", "changes", "passed"),
+    [
+        ("converges", {}, True),
+        ("converges", {"final_translation_mm": 1.0}, False),
+        ("converges", {"outcome": "max_steps"}, False),
+        ("rotation_only", {"max_v_m_s": 9e-10}, True),
+        ("rotation_only", {"max_v_m_s": 1e-9}, False),
+        ("translates", {"max_v_m_s": 0.2}, True),
+        ("other_minimum", {"final_translation_mm": 987.0}, True),
+        ("other_minimum", {}, False),
+        ("small_translation", {}, True),
+        ("small_translation", {"max_v_m_s": 0.0}, False),
+        ("small_translation", {"max_v_m_s": 0.006}, False),
+        ("straight_image_paths", {}, True),
+        ("straight_image_paths", {"image_deviation_rel": 0.051}, False),
+    ],
+)
+def test_claim_bounds(name, changes, passed):
+    claim = check(name, row(**changes))
+    assert claim.passed is passed and claim.criterion == CHECKS[name][0]
+
+
+def test_a_claim_without_a_check_is_not_checked():
+    assert check("looks_nice", row()).passed is None
+
+
+@pytest.mark.parametrize("args", [["--help"], ["analyze", "--help"], ["plot", "--help"],
+                                  ["report", "--help"]])  # fmt: skip
+def test_help_lists_the_analysis_commands(args, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert all(c in out for c in ("analyze", "plot", "report")) if args == ["--help"] else out
