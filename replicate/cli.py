@@ -23,7 +23,7 @@ from replicate.runner import OTHER_MINIMUM_M, run
 from replicate.servo import summary_lines
 
 EXIT_USAGE = 2
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("replicate.analysis.cli", "replicate.sweep_cli")
 
 
 def cmd_list(_: argparse.Namespace) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 
 from replicate.features import FeatureSet
 from replicate.geometry import Array
+from replicate.linalg import solve_with_cond_bound
 
 MATRICES = ("current", "desired", "mean")
 DEPTHS = ("true", "scaled", "desired")
@@ -61,17 +62,24 @@ class ControlLaw:
     depths: DepthModel
     L_star: Array  # L(s*, P*hat), the desired matrix
 
-    def Lhat(self, p_s: Array, true_ranges: Array) -> Array:
-        """The matrix the controller inverts at the current measurement."""
+    def Lhat(self, p_s: Array, true_ranges: Array, s: Array | None = None) -> Array:
+        """The matrix the controller inverts at the current measurement (``s``, the features
+        there, if the caller has them)."""
         if self.matrix == "desired":
             return self.L_star
-        L = self.features.interaction(p_s, self.depths.ranges(p_s, true_ranges))
+        L = self.features.interaction(p_s, self.depths.ranges(p_s, true_ranges), s)
         return L if self.matrix == "current" else 0.5 * (L + self.L_star)
 
     def velocity(self, Lhat: Array, e: Array) -> Array:
         """v_c = -lambda Lhat^-1 e (eq. 19); with s_sp this is eq. (20) through the
         block-triangular inverse: v = -lambda L_v^-1 e_t, w = L_wv v + lambda xi."""
         return -self.gain * np.linalg.solve(Lhat, e[..., None])[..., 0]
+
+    def velocity_and_cond_bound(self, Lhat: Array, e: Array) -> tuple[Array, Array]:
+        """v_c as ``velocity`` (to round-off) for a batch (..., 6, 6), and an upper bound
+        of cond(Lhat) (see ``solve_with_cond_bound``); rows with det Lhat = 0 get NaN."""
+        x, bound = solve_with_cond_bound(Lhat, e)
+        return -self.gain * x, bound
 
 
 def control_law(
@@ -91,6 +99,11 @@ def saturate(v_c: Array, max_v: float | None, max_w: float | None) -> tuple[Arra
     """The velocity scaled down, direction kept, so that no translational component exceeds
     ``max_v`` and no rotational one ``max_w`` (as ViSP's vpRobot::saturateVelocities), and
     whether it was; None bounds nothing."""
-    bound = np.array([max_v or np.inf] * 3 + [max_w or np.inf] * 3)
-    ratio = float(np.max(np.abs(v_c) / bound))
+    ratio = float(saturation_ratio(v_c, max_v, max_w))
     return (v_c / ratio, True) if ratio > 1 else (v_c, False)
+
+
+def saturation_ratio(v_c: Array, max_v: float | None, max_w: float | None) -> Array:
+    """max over the components of |v_c| / bound, shape (...): v_c / ratio where it is > 1."""
+    bound = np.array([max_v or np.inf] * 3 + [max_w or np.inf] * 3)
+    return np.max(np.abs(v_c) / bound, axis=-1)

@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from replicate.geometry import Array
+from replicate.geometry import Array, dot
 
 
 class Feature(Protocol):
@@ -25,7 +25,7 @@ class Feature(Protocol):
 
     def value(self, p_s: Array) -> Array: ...
 
-    def interaction(self, p_s: Array, ranges: Array) -> Array: ...
+    def interaction(self, p_s: Array, ranges: Array, value: Array | None = None) -> Array: ...
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,18 @@ class FeatureSet:
         """e = s - s* (every feature here has a vector-space error)."""
         return s - self.s_star
 
-    def interaction(self, p_s: Array, ranges: Array) -> Array:
-        """L, shape (..., dim, 6), at unit vectors p_s and ranges |P_i|."""
-        return np.concatenate([f.interaction(p_s, ranges) for f in self.features], axis=-2)
+    def interaction(self, p_s: Array, ranges: Array, s: Array | None = None) -> Array:
+        """L, shape (..., dim, 6), at unit vectors p_s and ranges |P_i|; ``s``, the value
+        at p_s where the caller has it, spares the features computing it again."""
+        ends = np.cumsum([f.dim for f in self.features])
+        values = [
+            None if s is None else s[..., end - f.dim : end]
+            for f, end in zip(self.features, ends, strict=True)
+        ]
+        return np.concatenate(
+            [f.interaction(p_s, ranges, v) for f, v in zip(self.features, values, strict=True)],
+            axis=-2,
+        )
 
     def cond_Lv(self, L: Array) -> Array | None:
         """The 2-norm condition number of the translational block of L, or None."""
@@ -65,4 +74,4 @@ class FeatureSet:
 
 def pair_dot(p_s: Array, i: int, j: int) -> Array:
     """p_is . p_js, shape (...)."""
-    return np.einsum("...k,...k->...", p_s[..., i, :], p_s[..., j, :])
+    return dot(p_s[..., i, :], p_s[..., j, :])

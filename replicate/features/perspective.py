@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from replicate.features.base import FeatureSet
-from replicate.geometry import Array
+from replicate.geometry import Array, stack
 
 
 @dataclass(frozen=True)
@@ -26,14 +26,14 @@ class ImagePoint:
         p = p_s[..., self.i, :]
         return p[..., :2] / p[..., 2:3]
 
-    def interaction(self, p_s: Array, ranges: Array) -> Array:
+    def interaction(self, p_s: Array, ranges: Array, value: Array | None = None) -> Array:
         p = p_s[..., self.i, :]
         x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
         inv_Z = 1.0 / (ranges[..., self.i] * p[..., 2])
         zero = np.zeros_like(x)
         row_x = [-inv_Z, zero, x * inv_Z, x * y, -(1 + x * x), y]
         row_y = [zero, -inv_Z, y * inv_Z, 1 + y * y, -x * y, -x]
-        return np.stack([np.stack(row_x, -1), np.stack(row_y, -1)], axis=-2)
+        return stack([stack(row_x), stack(row_y)], axis=-2)
 
 
 def perspective_set(p_star: Array) -> FeatureSet:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from replicate.features.base import FeatureSet, pair_dot
-from replicate.geometry import Array, skew, theta_u
+from replicate.geometry import Array, cross, matmul, norm, stack, theta_u
 
 
 @dataclass(frozen=True)
@@ -22,36 +22,54 @@ class Distance:
     dim: int = 1
 
     def value(self, p_s: Array) -> Array:
-        return np.linalg.norm(p_s[..., self.i, :] - p_s[..., self.j, :], axis=-1)[..., None]
+        return norm(p_s[..., self.i, :] - p_s[..., self.j, :])[..., None]
 
-    def interaction(self, p_s: Array, ranges: Array) -> Array:
+    def interaction(self, p_s: Array, ranges: Array, value: Array | None = None) -> Array:
         p_i, p_j = p_s[..., self.i, :], p_s[..., self.j, :]
         c = pair_dot(p_s, self.i, self.j)[..., None]
-        d = np.linalg.norm(p_i - p_j, axis=-1)[..., None]
+        d = self.value(p_s) if value is None else value
         R_i, R_j = ranges[..., self.i, None], ranges[..., self.j, None]
-        L_v = ((p_i - c * p_j) / R_j + (p_j - c * p_i) / R_i) / d
+        # (p_i - c p_j) / R_j + (p_j - c p_i) / R_i, as p_i and p_j times scalars
+        L_v = p_i * ((1 / R_j - c / R_i) / d) + p_j * ((1 / R_i - c / R_j) / d)
         return np.concatenate([L_v, np.zeros_like(L_v)], axis=-1)[..., None, :]
 
 
 def pair_frame(p_s: Array, i: int, j: int) -> Array:
     """cR_pis = [v1 v2 v3] (eq. 7): v1 = p_is, v2 = G(p_is)(p_js - p_is) normalised,
     v3 = v1 x v2. Undefined when C, P_i and P_j are aligned."""
+    return _pair_frame(p_s, i, j)[0]
+
+
+def _pair_frame(p_s: Array, i: int, j: int) -> tuple[Array, Array, Array]:
+    """cR_pis, |G(p_is)(p_js - p_is)| and p_is . p_js."""
     v1 = p_s[..., i, :]
-    u = p_s[..., j, :] - pair_dot(p_s, i, j)[..., None] * v1  # G(p_is)(p_js - p_is)
-    v2 = u / np.linalg.norm(u, axis=-1, keepdims=True)
-    return np.stack([v1, v2, np.cross(v1, v2)], axis=-1)
+    c = pair_dot(p_s, i, j)
+    u = p_s[..., j, :] - c[..., None] * v1  # G(p_is)(p_js - p_is)
+    u_norm = norm(u)
+    v2 = u / u_norm[..., None]
+    return stack([v1, v2, cross(v1, v2)]), u_norm, c
 
 
 def L_w(xi: Array) -> Array:
     """L_w(theta, u) = -I + (theta/2)[u]x - (1 - sinc(theta)/sinc^2(theta/2)) [u]x^2 (eq. 15),
-    written with [xi]x and a series for small theta; -I at xi = 0."""
-    theta = np.linalg.norm(xi, axis=-1)
+    written entry by entry with [xi]x, [xi]x^2 = xi xi^T - theta^2 I and
+    (1 - sinc(theta)/sinc^2(theta/2)) / theta^2 = (1 - (theta/2) cot(theta/2)) / theta^2, its
+    series 1/12 + theta^2/720 below theta = 1e-3; -I at xi = 0."""
+    theta = norm(xi)
     small = theta < 1e-3
-    t = np.where(small, 1.0, theta)
-    coef = (1.0 - np.sinc(t / np.pi) / np.sinc(t / (2 * np.pi)) ** 2) / t**2
-    coef = np.where(small, 1.0 / 12.0 + theta**2 / 720.0, coef)
-    S = skew(xi)
-    return -np.eye(3) + 0.5 * S - coef[..., None, None] * (S @ S)
+    half = np.where(small, 1.0, theta) / 2
+    coef = np.where(
+        small, 1.0 / 12.0 + theta**2 / 720.0, (1.0 - half / np.tan(half)) / (4 * half**2)
+    )
+    a, b, c = xi[..., 0], xi[..., 1], xi[..., 2]
+    ka, kb, kc = coef * a, coef * b, coef * c
+    diagonal = coef * theta**2 - 1.0
+    rows = [
+        [diagonal - ka * a, -0.5 * c - ka * b, 0.5 * b - ka * c],
+        [0.5 * c - kb * a, diagonal - kb * b, -0.5 * a - kb * c],
+        [-0.5 * b - kc * a, 0.5 * a - kc * b, diagonal - kc * c],
+    ]
+    return stack([stack(row) for row in rows], axis=-2)
 
 
 @dataclass(frozen=True)
@@ -70,16 +88,20 @@ class OrientationXi:
     dim: int = 3
 
     def value(self, p_s: Array) -> Array:
-        return theta_u(pair_frame(p_s, self.i, self.j) @ self.cdR_pis.T)
+        return self._xi(pair_frame(p_s, self.i, self.j))
+
+    def _xi(self, frame: Array) -> Array:
+        """thetau(frame c*R_p*is^T)."""
+        return theta_u(matmul(frame, self.cdR_pis.T))
 
     def L_wv(self, p_s: Array, ranges: Array) -> Array:
         """L_wv of eq. (11), shape (..., 3, 3)."""
-        i, j = self.i, self.j
-        c = pair_dot(p_s, i, j)
-        u_norm = np.linalg.norm(p_s[..., j, :] - c[..., None] * p_s[..., i, :], axis=-1)
-        R_i, R_j = ranges[..., i], ranges[..., j]
+        return self._L_wv(_pair_frame(p_s, self.i, self.j), ranges)
+
+    def _L_wv(self, pair: tuple[Array, Array, Array], ranges: Array) -> Array:
+        frame, u_norm, c = pair
+        R_i, R_j = ranges[..., self.i], ranges[..., self.j]
         delta = (c * R_j - R_i) / (R_j * u_norm)
-        frame = pair_frame(p_s, i, j)
         v1, v2, v3 = frame[..., 0], frame[..., 1], frame[..., 2]
 
         def outer(a: Array, b: Array) -> Array:
@@ -88,9 +110,12 @@ class OrientationXi:
         M = delta[..., None, None] * outer(v1, v3) + outer(v2, v3) - outer(v3, v2)
         return M / R_i[..., None, None]
 
-    def interaction(self, p_s: Array, ranges: Array) -> Array:
-        Lw = L_w(self.value(p_s))
-        return np.concatenate([-Lw @ self.L_wv(p_s, ranges), Lw], axis=-1)
+    def interaction(self, p_s: Array, ranges: Array, value: Array | None = None) -> Array:
+        """L_xi = [-L_w L_wv, L_w]; ``value``, xi at p_s where the caller has it, saves
+        computing it again."""
+        pair = _pair_frame(p_s, self.i, self.j)
+        Lw = L_w(self._xi(pair[0]) if value is None else value)
+        return np.concatenate([-matmul(Lw, self._L_wv(pair, ranges)), Lw], axis=-1)
 
 
 def spherical_set(p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:

@@ -3,7 +3,7 @@ vpSimulatorCamera does (``wMc <- wMc exp(v_c dt)``, SPEC 1)."""
 
 from __future__ import annotations
 
-from replicate.geometry import Array, exp_twist, inverse, transform_points
+from replicate.geometry import Array, compose, exp_twist, inverse, transform_points
 from replicate.platforms.base import Observation
 
 
@@ -30,7 +30,7 @@ class FreeCamera:
         return self._observation(inverse(self.cdMo))
 
     def apply(self, v_c: Array) -> None:
-        self.oMc = self.oMc @ exp_twist(v_c, self.dt)
+        self.oMc = compose(self.oMc, exp_twist(v_c, self.dt))
 
     def close(self) -> None:
         """Nothing to release."""

@@ -1,0 +1,162 @@
+"""Many free-flying-camera runs at once: the servo loop vectorised over runs.
+
+Each run follows ``servo.servo`` step for step: the same exact sensing through the camera
+model, features, Lhat, velocity (saturated as the experiment says), SE(3) integration and
+stopping rules, in the same order, with the poses of all runs stacked in one array. Runs
+that stop leave the batch (the arrays are compacted), so the work per step is
+proportional to the runs still going.
+
+Two things make the numpy code fast without changing a formula: the arrays of a batch are
+stored with the run axis innermost in memory (``runs_inner``), so that every elementwise
+operation loops over all runs at once; and the 2-norm condition numbers the stopping
+rules test are bounded cheaply first (``replicate.linalg``), the SVD running only for runs
+whose bound exceeds the threshold.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from replicate.control import saturation_ratio
+from replicate.experiments import Experiment
+from replicate.geometry import (
+    Array,
+    compose,
+    exp_twist,
+    inverse,
+    norm,
+    pose_error,
+    transform_points,
+)
+from replicate.linalg import cond3_bound, cond_exceeds
+from replicate.runner import build
+
+STATUSES = ("running", "converged", "max_steps", "diverged", "singular", "lost_feature")
+RUNNING, CONVERGED, MAX_STEPS, DIVERGED, SINGULAR, LOST = range(len(STATUSES))
+
+
+@dataclass
+class BatchResult:
+    """Per run: its servo status (an index into STATUSES), steps, final |e| (that of the last
+    measured step; NaN if none was) and final pose c*Mc."""
+
+    status: np.ndarray
+    steps: np.ndarray
+    final_error: Array
+    cdMc: Array
+
+    @property
+    def statuses(self) -> list[str]:
+        return [STATUSES[c] for c in self.status]
+
+    @property
+    def final_translation_m(self) -> Array:
+        return pose_error(self.cdMc)[0]
+
+    @property
+    def final_rotation_deg(self) -> Array:
+        return np.degrees(pose_error(self.cdMc)[1])
+
+
+StepCallback = Callable[[int, np.ndarray, Array], None]
+
+
+def runs_inner(a: Array) -> Array:
+    """``a`` (runs, ...) stored with the run axis innermost in memory: numpy's loops over an
+    entry then run over all runs at once (the shape, hence every formula, is unchanged)."""
+    return np.asfortranarray(a)
+
+
+def select(a: Array, keep: np.ndarray) -> Array:
+    """The runs ``keep`` (a mask) of ``a``, still stored with the run axis innermost."""
+    return np.compress(keep, a.T, axis=-1).T
+
+
+def simulate(
+    exp: Experiment,
+    features: str,
+    cdMc: Array,
+    fov_deg: float | None = None,
+    on_step: StepCallback | None = None,
+) -> BatchResult:
+    """Run the free-camera experiment ``exp`` with ``features`` from each initial pose c*Mc
+    in ``cdMc`` (runs, 4, 4).
+
+    ``fov_deg`` adds a field of view: a point farther than fov/2 from the optical axis is
+    lost, as one outside the image is. ``on_step(k, runs, cdMc)`` sees, at each step k, the
+    indices of the runs still going and their poses c*Mc, before their velocities apply.
+    """
+    if exp.platform != "free_camera":
+        raise ValueError(f"{exp.name}: batched runs simulate the free-flying camera only")
+    if exp.faults.any:
+        raise ValueError(f"{exp.name}: batched runs do not inject measurement faults")
+    setup = build(exp, features)
+    law, sensor, stop, control = setup.law, setup.sensor, exp.stop, exp.control
+    fs, camera, oP, cdMo = law.features, sensor.camera, setup.platform.oP, setup.platform.cdMo
+    cos_half_fov = None if fov_deg is None else np.cos(np.radians(fov_deg) / 2)
+    block = fs.translational_block if stop.max_cond_Lv is not None else None
+    saturated = control.max_v is not None or control.max_w is not None
+
+    n = len(cdMc)
+    status = np.zeros(n, dtype=np.int8)
+    steps = np.zeros(n, dtype=np.int64)
+    final_error = np.full(n, np.nan)
+    final_cdMc = np.array(cdMc, dtype=float)
+    runs = np.arange(n)
+    oMc = runs_inner(inverse(cdMo) @ final_cdMc)
+    e0 = last_error = np.full(n, np.nan)
+    k = 0
+    with np.errstate(all="ignore"):
+        while len(runs):
+            if on_step is not None:
+                on_step(k, runs, cdMo @ oMc)
+            # sensing, as ExactSensor: a point with no image, or outside the image or the
+            # field of view, is lost
+            P_c = transform_points(inverse(oMc), oP)
+            ranges = norm(P_c)
+            visible = camera.projectable(P_c)
+            if cos_half_fov is not None:
+                visible &= P_c[..., 2] > cos_half_fov * ranges
+            pixels = camera.project(P_c)
+            if sensor.require_in_image:
+                visible &= camera.in_image(pixels)
+            p_s = runs_inner(camera.lift(pixels))
+            s = fs.value(p_s)
+            e = fs.error(s)
+            e_norm = np.sqrt((e * e).sum(axis=-1))
+            if k == 0:
+                e0 = e_norm
+            Lhat = np.broadcast_to(law.Lhat(p_s, ranges, s), (*e.shape, e.shape[-1]))
+            v, cond_bound = law.velocity_and_cond_bound(Lhat, e)
+            # the stopping rules, in servo's order
+            now = np.where(visible.all(axis=-1), RUNNING, LOST).astype(np.int8)
+            going = now == RUNNING
+            now[going & (~np.isfinite(e_norm) | (e_norm > stop.divergence * e0))] = DIVERGED
+            now[(now == RUNNING) & (e_norm < stop.tolerance)] = CONVERGED
+            if block is not None:
+                L_v = Lhat[..., block, block]
+                now[cond_exceeds(L_v, cond3_bound(L_v), stop.max_cond_Lv, now == RUNNING)] = (
+                    SINGULAR
+                )
+            now[cond_exceeds(Lhat, cond_bound, stop.singular_cond, now == RUNNING)] = SINGULAR
+            if k >= stop.max_steps:
+                now[now == RUNNING] = MAX_STEPS
+            done = now != RUNNING
+            if done.any():
+                ended = runs[done]
+                status[ended], steps[ended] = now[done], k
+                final_error[ended] = np.where(now[done] == LOST, last_error[done], e_norm[done])
+                final_cdMc[ended] = cdMo @ oMc[done]
+                going = ~done
+                runs, e0, e_norm = runs[going], e0[going], e_norm[going]
+                oMc, v = select(oMc, going), select(v, going)
+            if saturated:
+                ratio = saturation_ratio(v, control.max_v, control.max_w)[..., None]
+                v = np.where(ratio > 1, v / ratio, v)
+            oMc = compose(oMc, exp_twist(v, control.dt))
+            last_error = e_norm
+            k += 1
+    return BatchResult(status, steps, final_error, final_cdMc)

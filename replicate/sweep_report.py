@@ -1,0 +1,129 @@
+"""A sweep's table on disk and on screen: Parquet with the sweep's parameters in its
+metadata, success rates of s_sp and s_pp by displacement size, and their plot."""
+
+from __future__ import annotations
+
+import json
+from itertools import pairwise
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from replicate import __version__
+from replicate.errors import UsageError
+from replicate.runner import OTHER_MINIMUM_M
+from replicate.sweep import OUTCOMES, SETS, Sweep
+
+METADATA_KEY = b"replicate.sweep"
+
+
+def write_table(df: pd.DataFrame, path: Path, experiment: str, sweep: Sweep) -> None:
+    """The table as Parquet, the experiment and sweep parameters under METADATA_KEY."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = {"experiment": experiment, "version": __version__, **vars(sweep)}
+    table = table.replace_schema_metadata(
+        {**(table.schema.metadata or {}), METADATA_KEY: json.dumps(meta).encode()}
+    )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, path)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
+
+
+def read_parameters(path: Path) -> dict:
+    """The experiment and sweep parameters a table was written with."""
+    import pyarrow.parquet as pq
+
+    return json.loads(pq.read_schema(path).metadata[METADATA_KEY])
+
+
+def success_by(df: pd.DataFrame, column: str, edges: np.ndarray) -> pd.DataFrame:
+    """Per bin of ``column`` (edges): the runs and the converged share of each set (%)."""
+    bins = pd.cut(df[column], edges, include_lowest=True)
+    rates = (df["outcome"] == "converged").groupby(
+        [bins, df["features"]], observed=False
+    ).mean().unstack("features")[list(SETS)] * 100
+    rates.insert(0, "runs", bins[df["features"] == SETS[0]].value_counts(sort=False).to_numpy())
+    rates.index = [f"{lo:.3g}-{hi:.3g}" for lo, hi in pairwise(edges)]
+    rates.columns.name = None
+    return rates.rename(columns={f: f"s_{f} %" for f in SETS})
+
+
+def bin_edges(sweep: Sweep) -> dict[str, np.ndarray]:
+    """Six bins of rotation angle and five of translation length, over the sampled ranges."""
+    return {
+        "angle_deg": np.linspace(0.0, sweep.max_angle_deg, 7),
+        "translation_m": np.linspace(0.0, sweep.max_translation_m, 6),
+    }
+
+
+def summary(df: pd.DataFrame, sweep: Sweep) -> str:
+    """Outcome counts and success rates by rotation angle and by translation length."""
+    counts = (
+        df.groupby(["features", "outcome"]).size().unstack(fill_value=0)
+        .reindex(index=list(SETS), columns=list(OUTCOMES), fill_value=0)
+    )  # fmt: skip
+    counts.index = [f"s_{f}" for f in counts.index]
+    first = df[df["features"] == SETS[0]]
+    lost_at_start = int(((first["outcome"] == "target_lost") & (first["steps"] == 0)).sum())
+    near = df[(df["outcome"] == "other_minimum") & (df["final_translation_m"] <= OTHER_MINIMUM_M)]
+    lines = [
+        f"{sweep.n} initial poses, rotation up to {sweep.max_angle_deg:g} deg, translation up "
+        f"to {sweep.max_translation_m:g} m, seed {sweep.seed}, field of view {sweep.fov_deg:g} deg",
+        f"{lost_at_start} initial poses ({100 * lost_at_start / sweep.n:.1f} %) do not see all "
+        "three points: target_lost at step 0 for both sets",
+        "",
+        counts.to_string(),
+    ]
+    if len(near):
+        lines.append(
+            f"note: {len(near)} runs matched the image within {OTHER_MINIMUM_M * 1e3:g} mm of the "
+            "desired pose but outside 1 mm / 0.1 deg; they count as other_minimum"
+        )
+    for column, label in (
+        ("angle_deg", "rotation angle (deg)"),
+        ("translation_m", "translation (m)"),
+    ):
+        table = success_by(df, column, bin_edges(sweep)[column])
+        lines += ["", f"converged (%) by {label}", table.to_string(float_format="%.1f")]
+    return "\n".join(lines)
+
+
+def plot(df: pd.DataFrame, sweep: Sweep, path: Path) -> None:
+    """Success rate of both sets against the rotation angle and the translation length."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, (column, label) in zip(
+        axes, (("angle_deg", "rotation angle (deg)"), ("translation_m", "translation (m)")),
+        strict=True,
+    ):  # fmt: skip
+        e = bin_edges(sweep)[column]
+        table = success_by(df, column, e)
+        centres = (e[:-1] + e[1:]) / 2
+        for f in SETS:
+            ax.plot(centres, table[f"s_{f} %"], marker="o", label=f"s_{f}")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("converged to the desired pose (%)")
+    axes[0].set_ylim(0, 100)
+    axes[0].legend()
+    fig.suptitle(
+        f"{sweep.n} initial poses: rotation up to {sweep.max_angle_deg:g} deg, "
+        f"translation up to {sweep.max_translation_m:g} m"
+    )
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
+    finally:
+        plt.close(fig)

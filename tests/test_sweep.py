@@ -1,0 +1,136 @@
+"""``replicate sweep``: the sampled poses, the outcome classes, the same table whoever runs
+the chunks (this process, worker processes, a Dask cluster), and bad input."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from replicate.batch import CONVERGED, DIVERGED, LOST, MAX_STEPS, SINGULAR
+from replicate.errors import UsageError
+from replicate.experiments import EXPERIMENTS_DIR, load, resolve
+from replicate.sweep import OUTCOMES, Sweep, outcomes, run_sweep, sample_poses, sweep_experiment
+from replicate.sweep_report import read_parameters
+
+COLUMNS = [
+    "run", "features", "tx", "ty", "tz", "tux", "tuy", "tuz", "angle_deg", "translation_m",
+    "outcome", "steps", "final_translation_m", "final_rotation_deg",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def fast(tmp_path_factory) -> Path:
+    """A1 with gain 5 and |e| < 1e-4: runs of about 200 steps."""
+    text = (EXPERIMENTS_DIR / "A1.toml").read_text()
+    text = text.replace("gain = 1.0", "gain = 5.0").replace("tolerance = 1e-6", "tolerance = 1e-4")
+    path = tmp_path_factory.mktemp("sweep") / "fast.toml"
+    path.write_text(text)
+    return path
+
+
+def test_poses_follow_the_stated_distributions():
+    t, tu = sample_poses(Sweep(20000, 3, 120.0, 0.8))
+    angle, length = np.degrees(np.linalg.norm(tu, axis=1)), np.linalg.norm(t, axis=1)
+    assert angle.max() <= 120.0 and length.max() <= 0.8
+    assert abs(angle.mean() - 60.0) < 1.0 and abs(length.mean() - 0.4) < 0.01  # uniform lengths
+    for v in (t / length[:, None], tu / np.radians(angle)[:, None]):  # uniform directions
+        assert np.abs(v.mean(axis=0)).max() < 0.03
+        assert np.allclose(np.cov(v.T), np.eye(3) / 3, atol=0.01)
+    again = sample_poses(Sweep(20000, 3, 120.0, 0.8))
+    assert np.array_equal(t, again[0]) and np.array_equal(tu, again[1])
+    assert not np.array_equal(t, sample_poses(Sweep(20000, 4, 120.0, 0.8))[0])
+
+
+def test_outcomes_from_status_and_final_pose():
+    status = np.array([CONVERGED, CONVERGED, CONVERGED, DIVERGED, SINGULAR, LOST, MAX_STEPS])
+    translation = np.array([5e-4, 0.987, 5e-4, 0.0, 0.0, 0.0, 0.0])
+    rotation = np.array([0.05, 21.4, 0.2, 0.0, 0.0, 0.0, 0.0])
+    assert list(outcomes(status, translation, rotation)) == [
+        "converged", "other_minimum", "other_minimum", "diverged", "singular", "target_lost",
+        "max_steps",
+    ]  # fmt: skip
+
+
+def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
+    from distributed import LocalCluster
+
+    exp, sweep = load(fast), Sweep(24, 1, 120.0, 1.0, chunk=8)
+    local = run_sweep(exp, sweep, workers=1)
+    assert list(local.columns[: len(COLUMNS) - 3]) == COLUMNS[: len(COLUMNS) - 3]
+    assert set(COLUMNS) <= set(local.columns)
+    assert len(local) == 48 and list(local["features"].unique()) == ["sp", "pp"]
+    assert set(local["outcome"]) <= set(OUTCOMES)
+    assert {"converged", "other_minimum", "target_lost"} <= set(local["outcome"])
+    pd.testing.assert_frame_equal(local, run_sweep(exp, sweep, workers=2))
+    pd.testing.assert_frame_equal(local, run_sweep(exp, Sweep(24, 1, 120.0, 1.0, chunk=24), 1))
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        on_dask = run_sweep(exp, sweep, scheduler=cluster.scheduler_address)
+    pd.testing.assert_frame_equal(local, on_dask)
+
+
+def test_robot_and_faulty_experiments_are_refused(fast, tmp_path):
+    sweep = Sweep(10, 0, 10.0, 0.1)
+    with pytest.raises(UsageError, match="robot experiment"):
+        sweep_experiment(resolve("B2"), sweep)
+    noisy = tmp_path / "noisy.toml"
+    noisy.write_text(fast.read_text() + "\n[faults]\npixel_noise_px = 0.5\n")
+    with pytest.raises(UsageError, match="measurement faults"):
+        sweep_experiment(load(noisy), sweep)
+
+
+def replicate(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_sweep_writes_the_table_the_plot_and_the_summary(fast, tmp_path):
+    out = tmp_path / "runs" / "s.parquet"
+    result = replicate(
+        "sweep", str(fast), "--n", "12", "--seed", "2", "--max-angle", "90",
+        "--max-translation", "0.6", "--out", str(out), "--workers", "1", "--quiet", cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    df = pd.read_parquet(out)
+    assert set(COLUMNS) <= set(df.columns) and len(df) == 24
+    assert out.with_suffix(".png").stat().st_size > 0
+    assert read_parameters(out)["n"] == 12
+    for text in ("converged (%) by rotation angle", "converged (%) by translation", "s_sp", "s_pp"):
+        assert text in result.stdout
+
+
+BAD = {
+    "zero poses": (["--n", "0"], "--n must be a positive"),
+    "negative poses": (["--n", "-5"], "--n must be a positive"),
+    "zero angle": (["--max-angle", "0"], "--max-angle"),
+    "angle above 180": (["--max-angle", "200"], "--max-angle"),
+    "negative translation": (["--max-translation", "-1"], "--max-translation"),
+    "zero field of view": (["--fov-deg", "0"], "--fov-deg"),
+    "zero workers": (["--workers", "0"], "--workers"),
+    "zero chunk": (["--chunk", "0"], "--chunk"),
+    "not a number": (["--n", "many"], "invalid int value"),
+    "unreachable scheduler": (["--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_one_line_and_exit_2(tmp_path, case):
+    args, message = BAD[case]
+    result = replicate("sweep", "A1", *args, "--quiet", cwd=tmp_path)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert message in result.stderr
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_a_robot_experiment_is_one_line_and_exit_2(tmp_path):
+    result = replicate("sweep", "3", "--n", "5", "--quiet", cwd=tmp_path)
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert "robot experiment" in result.stderr
