@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ExperimentError, UsageError) as exc:
         print(f"replicate: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # output piped into a reader that stopped (head): not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -70,7 +70,7 @@ def _outcome(
     if not np.isfinite(e_norm) or e_norm > stop.divergence * e0_norm:
         return "diverged", f"|e| = {e_norm:.3g} > {stop.divergence:g} |e0|"
     if e_norm < stop.tolerance:
-        return "converged", f"|e| = {e_norm:.3g} < {stop.tolerance:g}"
+        return "converged", f"|e| = {e_norm:.6g} < {stop.tolerance:g}"
     if stop.max_cond_Lv is not None and cond_Lv is not None and cond_Lv > stop.max_cond_Lv:
         return "singular", f"cond(L_v) = {cond_Lv:.3g} > {stop.max_cond_Lv:g}"
     if (cond := float(np.linalg.cond(Lhat))) > stop.singular_cond:
