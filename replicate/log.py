@@ -19,13 +19,17 @@ from numpy.typing import NDArray
 from replicate import __version__, foxglove
 
 NUMBER_ARRAY = {"type": "array", "items": {"type": "number"}}
+STEP = {
+    "t": {"type": "number", "description": "simulated time (s)"},
+    "k": {"type": "integer", "description": "control step"},
+}
+"""The properties every per-step channel starts with."""
 SERVO_SCHEMA = {
     "title": "replicate.Servo",
     "description": "One control step: features, error, camera velocity and status.",
     "type": "object",
     "properties": {
-        "t": {"type": "number", "description": "simulated time (s)"},
-        "k": {"type": "integer", "description": "control step"},
+        **STEP,
         "s": {"type": ["array", "null"], "items": {"type": "number"}},
         "s_star": NUMBER_ARRAY,
         "e": {"type": ["array", "null"], "items": {"type": "number"}},
@@ -44,8 +48,7 @@ CAMERA_POSE_SCHEMA = {
     "description": "Truth: the current camera in the desired camera frame, c*Mc, and the points.",
     "type": "object",
     "properties": {
-        "t": {"type": "number"},
-        "k": {"type": "integer"},
+        **STEP,
         "translation": {**NUMBER_ARRAY, "description": "c*tc (m)"},
         "theta_u": {**NUMBER_ARRAY, "description": "thetau(c*Rc) (rad)"},
         "points": {
@@ -61,8 +64,7 @@ POINTS_SCHEMA = {
     "description": "The measured points: pixels and their unit vectors on the sphere.",
     "type": "object",
     "properties": {
-        "t": {"type": "number"},
-        "k": {"type": "integer"},
+        **STEP,
         "pixels": {
             "type": "array",
             "items": NUMBER_ARRAY,

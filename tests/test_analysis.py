@@ -15,18 +15,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import assert_usage_error, replicate
 from mcap.writer import Writer
 
 from replicate.analysis import analyze, load_log
 from replicate.analysis.load import read_messages
 from replicate.cli import main
 from replicate.errors import UsageError
-
-
-def replicate(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
 
 
 def recomputed(log: Path) -> dict[str, float]:
@@ -184,10 +179,7 @@ def test_analyze_a_bad_file_is_one_line_and_exit_2(tmp_path, kind):
             writer.start()
             writer.finish()
     result = replicate("analyze", str(path))
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert str(path) in result.stderr
+    assert_usage_error(result, str(path))
     if kind != "missing":
         with pytest.raises(UsageError):
             load_log(path)

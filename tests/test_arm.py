@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import base64
 import re
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from helpers import assert_usage_error, replicate
 from mcap.reader import make_reader
 
 from replicate.analysis.load import read_messages, read_metadata
@@ -106,12 +105,6 @@ def test_desired_depth_comes_from_the_desired_image():
     assert Z != 0.5 and abs(Z - 0.5) < 1e-3
 
 
-def replicate_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
-
-
 def initial_pose(translation: str, theta_u: str) -> str:
     text = re.sub(
         r"(\[initial\].*\n)translation = .*\ntheta_u = .*\n",
@@ -133,11 +126,8 @@ def initial_pose(translation: str, theta_u: str) -> str:
 def test_bad_initial_pose_is_refused_before_the_run(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    result = replicate_cli("run", str(path), "--quiet", cwd=tmp_path)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert message in result.stderr
+    result = replicate("run", str(path), "--quiet", cwd=tmp_path)
+    assert_usage_error(result, message)
     assert not (tmp_path / "logs").exists()
 
 

@@ -1,21 +1,13 @@
 """The command line: listing, running, and bad input answered by one line and exit code 2."""
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from helpers import assert_usage_error, replicate
 
 from replicate.experiments import EXPERIMENTS_DIR
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
-
-
-def replicate(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
 
 
 def test_list_prints_one_line_per_experiment():
@@ -73,10 +65,7 @@ def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     result = replicate("run", str(path), "--quiet", cwd=tmp_path)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert message in result.stderr
+    assert_usage_error(result, message)
     assert not (tmp_path / "logs").exists()  # refused before any run
 
 
@@ -91,7 +80,4 @@ def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
 )
 def test_bad_arguments_are_one_line_and_exit_2(args, message):
     result = replicate(*args)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert message in result.stderr
+    assert_usage_error(result, message)

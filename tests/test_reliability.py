@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_usage_error, replicate
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -24,12 +25,6 @@ from replicate.geometry import inverse, theta_u, transform_points
 from replicate.runner import run
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
-
-
-def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
 
 
 def servo_bytes(log: Path) -> list[bytes]:
@@ -94,10 +89,8 @@ def test_sigkill_leaves_a_log_that_loads_up_to_its_last_chunk(tmp_path):
 def test_unwritable_output_is_refused_before_the_run(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    result = cli("run", "A1", "--out", str(blocker / "x.mcap"), cwd=tmp_path)
-    assert result.returncode == 2
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert "cannot write the log" in result.stderr and "Traceback" not in result.stderr
+    result = replicate("run", "A1", "--out", str(blocker / "x.mcap"), cwd=tmp_path)
+    assert_usage_error(result, "cannot write the log")
     assert result.stdout == ""  # nothing ran
 
 
@@ -295,7 +288,7 @@ def test_analyze_a_cut_or_garbled_log_is_a_line_or_a_row(small_log, tmp_path, cu
     garbled = tmp_path / "garbled.mcap"
     garbled.write_bytes(small_log[:8] + bytes(len(small_log) - 8))  # magic, then zeros
     for path in (cut_log, garbled):
-        result = cli("analyze", str(path))
+        result = replicate("analyze", str(path))
         assert "Traceback" not in result.stderr
         assert result.returncode in (0, 2)
         if result.returncode == 2:

@@ -1,13 +1,12 @@
 """``replicate sweep``: the sampled poses, the outcome classes, the same table whoever runs
 the chunks (this process, worker processes, a Dask cluster), and bad input."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import assert_usage_error, replicate
 
 from replicate.batch import CONVERGED, DIVERGED, LOST, MAX_STEPS, SINGULAR
 from replicate.errors import UsageError
@@ -83,12 +82,6 @@ def test_robot_and_faulty_experiments_are_refused(fast, tmp_path):
         sweep_experiment(load(noisy), sweep)
 
 
-def replicate(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "replicate.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
-
-
 def test_sweep_writes_the_table_the_plot_and_the_summary(fast, tmp_path):
     out = tmp_path / "runs" / "s.parquet"
     result = replicate(
@@ -122,15 +115,10 @@ BAD = {
 def test_bad_input_is_one_line_and_exit_2(tmp_path, case):
     args, message = BAD[case]
     result = replicate("sweep", "A1", *args, "--quiet", cwd=tmp_path)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert message in result.stderr
+    assert_usage_error(result, message)
     assert not (tmp_path / "sweeps").exists()
 
 
 def test_a_robot_experiment_is_one_line_and_exit_2(tmp_path):
     result = replicate("sweep", "3", "--n", "5", "--quiet", cwd=tmp_path)
-    assert result.returncode == 2
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert "robot experiment" in result.stderr
+    assert_usage_error(result, "robot experiment")

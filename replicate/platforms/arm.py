@@ -24,6 +24,7 @@ from replicate import foxglove
 from replicate.bullet import connect, p
 from replicate.experiments import Experiment, ExperimentError
 from replicate.geometry import Array, inverse, transform_points
+from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.arm_config import ArmConfig
 from replicate.platforms.base import Observation
 from replicate.platforms.kinematics import (
@@ -42,11 +43,10 @@ JOINTS_SCHEMA = {
     "description": "Joint angles (rad) and velocities (rad/s) of the arm.",
     "type": "object",
     "properties": {
-        "t": {"type": "number"},
-        "k": {"type": "integer"},
-        "q": {"type": "array", "items": {"type": "number"}},
-        "dq_commanded": {"type": "array", "items": {"type": "number"}},
-        "dq_measured": {"type": "array", "items": {"type": "number"}},
+        **STEP,
+        "q": NUMBER_ARRAY,
+        "dq_commanded": NUMBER_ARRAY,
+        "dq_measured": NUMBER_ARRAY,
     },
 }
 
