@@ -13,7 +13,6 @@ from typing import Any
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
@@ -119,6 +118,8 @@ def camera_calibration(t: float, frame_id: str, camera: CameraModel) -> dict[str
 
 def frame_transforms(t: float, transforms: dict[tuple[str, str], Array]) -> dict[str, Any]:
     """foxglove.FrameTransforms from {(parent, child): parentMchild}."""
+    from scipy.spatial.transform import Rotation  # on first use: scipy is 0.2 s of start-up
+
     stamp = timestamp(t)
     items = []
     for (parent, child), M in transforms.items():

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 Array = NDArray[np.float64]
 
@@ -135,10 +134,12 @@ def entries(M: Array) -> list[Array]:
 
 
 def rotation(theta_u_vec: ArrayLike) -> Array:
-    """The rotation matrix exp([theta u]x) of a rotation vector, shape (..., 3, 3)."""
+    """The rotation matrix exp([theta u]x) of a rotation vector, shape (..., 3, 3): that of
+    ``exp_twist`` with w = theta u and v = 0 held for a unit time (scipy's
+    ``Rotation.from_rotvec(theta_u).as_matrix()`` to round-off)."""
     tu = np.asarray(theta_u_vec, dtype=float)
-    flat = Rotation.from_rotvec(tu.reshape(-1, 3)).as_matrix()
-    return flat.reshape(*tu.shape[:-1], 3, 3)
+    twist = np.concatenate([np.zeros_like(tu), tu], axis=-1)
+    return np.ascontiguousarray(exp_twist(twist, 1.0)[..., :3, :3])
 
 
 def pose(translation: ArrayLike, theta_u_vec: ArrayLike) -> Array:

@@ -1,8 +1,18 @@
 import numpy as np
 import scipy.linalg
+from scipy.spatial.transform import Rotation
 
 from replicate.cameras import CameraModel
-from replicate.geometry import exp_twist, inverse, pose, pose_error, skew, theta_u, transform_points
+from replicate.geometry import (
+    exp_twist,
+    inverse,
+    pose,
+    pose_error,
+    rotation,
+    skew,
+    theta_u,
+    transform_points,
+)
 
 PERSPECTIVE = CameraModel(600, 600, 320, 240, 640, 480)
 FISHEYE = CameraModel(722.91, 721.65, 315.61, 243.05, 640, 480, xi_m=1.71)
@@ -15,6 +25,19 @@ def test_exp_twist_is_the_matrix_exponential_of_the_twist():
         hat = np.zeros((4, 4))
         hat[:3, :3], hat[:3, 3] = skew(v_c[3:]), v_c[:3]
         assert np.allclose(exp_twist(v_c, dt), scipy.linalg.expm(hat * dt), atol=1e-12)
+
+
+def test_rotation_is_scipys_and_the_exponential_of_the_skew_matrix():
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.r_[0.0, 1e-9, 1e-4, 9.99e-4, 1e-3, rng.uniform(0, np.pi, 194), np.pi]
+    tu = axes * angles[:, None]
+    R = rotation(tu)
+    assert np.abs(R - Rotation.from_rotvec(tu).as_matrix()).max() < 1e-14
+    for i in range(0, 200, 20):
+        assert np.allclose(R[i], scipy.linalg.expm(skew(tu[i])), atol=1e-13)
+    assert rotation(tu[7]).shape == (3, 3)
 
 
 def test_pose_inverse_and_theta_u_round_trip():
