@@ -2,7 +2,9 @@
 control, physics and logging, for the perspective and the fish-eye camera.
 
 The real servo loop runs; its parts are timed through thin wrappers around the renderer,
-the sensor, the control law, the platform's apply and the recorder.
+the sensor, the control law, the platform's apply and the recorder. Figures are per
+step of the loop; its first step reuses the image the start-up check rendered, so the
+render column is (steps - 1) / steps of a render.
 
     python benchmarks/robot_step.py [--steps 100] [EXPERIMENT ...]
 """
@@ -43,7 +45,8 @@ def timed(timings: Timings, part: str, fn: Callable[..., Any]) -> Callable[..., 
 def measure(name: str, steps: int) -> tuple[Timings, float, int]:
     exp = resolve(name)
     exp = replace(exp, stop=replace(exp.stop, max_steps=steps))
-    setup = build(exp, exp.features[0])
+    features = exp.features[0]
+    setup = build(exp, features)
     timings: Timings = defaultdict(list)
     renderer = setup.platform.renderer
     renderer.render = timed(timings, "render", renderer.render)
@@ -52,7 +55,10 @@ def measure(name: str, steps: int) -> tuple[Timings, float, int]:
     object.__setattr__(law, "Lhat", timed(timings, "control", law.Lhat))
     object.__setattr__(law, "velocity", timed(timings, "control", law.velocity))
     setup.platform.apply = timed(timings, "physics", setup.platform.apply)
-    with tempfile.TemporaryDirectory() as tmp, Recorder(Path(tmp) / "b.mcap", exp.to_json()) as rec:
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        Recorder(Path(tmp) / "b.mcap", exp.to_json(), features) as rec,
+    ):
         rec.write = timed(timings, "logging", rec.write)
         rec.write_image = timed(timings, "logging", rec.write_image)
         start = time.perf_counter()

@@ -19,7 +19,7 @@ from replicate import __version__
 from replicate.errors import UsageError
 from replicate.experiments import ExperimentError, available, load, resolve
 from replicate.features import FEATURE_SETS
-from replicate.runner import OTHER_MINIMUM_M, run
+from replicate.runner import run
 from replicate.servo import summary_lines
 
 EXIT_USAGE = 2
@@ -94,7 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with Interrupts() as interrupts:
         for features, path in zip(sets, paths, strict=True):
             summary = run(exp, features, path, not args.quiet, interrupts)
-            print("\n".join(summary_lines(exp.name, features, summary, OTHER_MINIMUM_M)))
+            print("\n".join(summary_lines(exp.name, features, summary)))
             print(f"  log               {path}")
             if interrupts.received is not None:  # the shell's convention: 128 + signal
                 return 128 + interrupts.received.value

@@ -1,8 +1,8 @@
 """MCAP logs: one file per run, JSON messages with JSON-Schema schemas (docs/log-format.md).
 
-The metadata record ``experiment`` holds the resolved experiment as JSON and the package
-version; each channel is registered the first time a message is written to it. Message
-times are simulated time in nanoseconds.
+The metadata record ``experiment`` holds the resolved experiment as JSON, the feature set
+the run servoed and the package version; each channel is registered the first time a
+message is written to it. Message times are simulated time in nanoseconds.
 """
 
 from __future__ import annotations
@@ -99,14 +99,17 @@ class Recorder:
     """Writes one run to an MCAP file. Use as a context manager: the file is finished (its
     summary and index written) however the run ends."""
 
-    def __init__(self, path: Path, experiment_json: str, chunk_size: int = 64 * 1024) -> None:
+    def __init__(
+        self, path: Path, experiment_json: str, features: str, chunk_size: int = 64 * 1024
+    ) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._file = path.open("wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"fomena-vs-replicator {__version__}")
         self._writer.add_metadata(
-            "experiment", {"experiment": experiment_json, "version": __version__}
+            "experiment",
+            {"experiment": experiment_json, "features": features, "version": __version__},
         )
         self._channels: dict[str, int] = {}
 

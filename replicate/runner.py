@@ -22,10 +22,6 @@ from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement
 from replicate.servo import RunSummary, Sensor, servo
 from replicate.vision import DotTracker
 
-# A run whose image error converged with the camera farther than this from the desired
-# pose has reached another global minimum (the paper's A2 and A6 with s_pp).
-OTHER_MINIMUM_M = 0.01
-
 
 @dataclass
 class Setup:
@@ -119,7 +115,7 @@ def run(
     setup = build(exp, features)
     try:
         with (
-            Recorder(log_path, exp.to_json()) as recorder,
+            Recorder(log_path, exp.to_json(), features) as recorder,
             tqdm(
                 total=exp.stop.max_steps, desc=f"{exp.name} s_{features}", unit="step",
                 disable=None if progress else True, leave=False,

@@ -28,6 +28,9 @@ STATUSES = (
     "converged", "max_steps", "diverged", "singular", "lost_feature", "joint_limit",
     "interrupted",
 )  # fmt: skip
+# A run whose image error converged with the camera farther than this from the desired
+# pose has reached another global minimum (the paper's A2 and A6 with s_pp).
+OTHER_MINIMUM_M = 0.01
 
 
 class Sensor(Protocol):
@@ -173,16 +176,19 @@ def servo(
     )
 
 
-def summary_lines(
-    name: str, features: str, summary: RunSummary, other_minimum_m: float
-) -> list[str]:
+def outcome(status: str, final_translation_m: float) -> str:
+    """The run's status, naming a convergence farther than OTHER_MINIMUM_M from the desired
+    pose as one to another global minimum (the image matches, the pose does not)."""
+    if status == "converged" and final_translation_m > OTHER_MINIMUM_M:
+        return "converged to another global minimum"
+    return status
+
+
+def summary_lines(name: str, features: str, summary: RunSummary) -> list[str]:
     """The end-of-run screen."""
-    outcome = summary.status
-    if summary.status == "converged" and summary.final_translation_m > other_minimum_m:
-        outcome += " (to another global minimum: the image matches, the pose does not)"
     cond = "n/a" if summary.max_cond_Lv is None else f"{summary.max_cond_Lv:.4g}"
     return [
-        f"{name} s_{features}: {outcome}",
+        f"{name} s_{features}: {outcome(summary.status, summary.final_translation_m)}",
         f"  reason            {summary.reason}",
         f"  steps             {summary.steps}",
         f"  final |e|         {summary.final_error:.3e}",

@@ -12,7 +12,7 @@ import pandas as pd
 
 from replicate import __version__
 from replicate.errors import UsageError
-from replicate.runner import OTHER_MINIMUM_M
+from replicate.servo import OTHER_MINIMUM_M
 from replicate.sweep import OUTCOMES, SETS, Sweep
 
 METADATA_KEY = b"replicate.sweep"

@@ -19,9 +19,11 @@ from helpers import assert_usage_error, replicate
 from mcap.writer import Writer
 
 from replicate.analysis import analyze, load_log
-from replicate.analysis.load import read_messages
+from replicate.analysis.load import read_messages, read_metadata
+from replicate.analysis.plots import figure
 from replicate.cli import main
 from replicate.errors import UsageError
+from replicate.servo import outcome
 
 
 def recomputed(log: Path) -> dict[str, float]:
@@ -78,6 +80,27 @@ def test_analysis_agrees_with_the_log_recomputed(shipped_runs, name, features):
     assert row["final_e"] == pytest.approx(summary.final_error, rel=1e-12)
     assert row["final_translation_mm"] == pytest.approx(1e3 * summary.final_translation_m)
     assert row["max_v_m_s"] == pytest.approx(summary.max_v)
+
+
+@pytest.mark.parametrize(("name", "features"), [("A2", "sp"), ("A2", "pp"), ("B5", "sp")])
+def test_the_metadata_names_the_feature_set_and_the_log_itself_agrees(shipped_runs, name, features):
+    _, log = shipped_runs(name, features)
+    loaded = load_log(log)
+    assert read_metadata(log)["features"] == loaded.metadata["features"] == features
+    # an older log, without the key: the set is recognised from s and p_s
+    del loaded.metadata["features"]
+    assert loaded.features == features
+
+
+@pytest.mark.parametrize(
+    ("features", "title"),
+    [("sp", "A2 s_sp: converged"), ("pp", "A2 s_pp: converged to another global minimum")],
+)
+def test_figure_titles_say_how_the_run_ended_as_its_summary_does(shipped_runs, features, title):
+    summary, log = shipped_runs("A2", features)
+    fig = figure("errors", load_log(log))
+    assert fig.get_suptitle() == title
+    assert title.endswith(outcome(summary.status, summary.final_translation_m))
 
 
 def test_frames_hold_every_field_under_a_flat_name(shipped_runs):

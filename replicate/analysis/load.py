@@ -33,14 +33,13 @@ def read_messages(path: Path, topic: str) -> list[dict[str, Any]]:
 
 
 def read_metadata(path: Path) -> dict[str, Any]:
-    """The ``experiment`` metadata record: the resolved experiment and the package version."""
+    """The ``experiment`` metadata record: the resolved experiment, the run's feature set
+    and the package version."""
     with path.open("rb") as f:
         for record in make_reader(f).iter_metadata():
             if record.name == "experiment":
-                return {
-                    "experiment": json.loads(record.metadata["experiment"]),
-                    "version": record.metadata["version"],
-                }
+                meta = dict(record.metadata)
+                return {**meta, "experiment": json.loads(meta["experiment"])}
     raise ValueError(f"{path}: no 'experiment' metadata record")
 
 
@@ -75,10 +74,13 @@ class Log:
 
     @cached_property
     def features(self) -> str:
-        """The feature set the run servoed, 'sp' or 'pp', recognised from the log itself
-        (the metadata lists the experiment's sets, not the run's): at a common step, s_pp
-        is the perspective coordinates (x, y) = (p_x / p_z, p_y / p_z) of the logged unit
-        vectors p_s, and s_sp starts with their distances d01 = |p_0 - p_1|, d02, d12."""
+        """The feature set the run servoed, 'sp' or 'pp': the metadata's ``features``, or, in
+        an older log without it or one cut before its metadata, recognised from the log
+        itself: at a common step, s_pp is the perspective coordinates (x, y) =
+        (p_x / p_z, p_y / p_z) of the logged unit vectors p_s, and s_sp starts with their
+        distances d01 = |p_0 - p_1|, d02, d12."""
+        if "features" in self.metadata:
+            return self.metadata["features"]
         servo, points = self.frames.get("/servo"), self.frames.get("/points")
         if servo is None or points is None:
             return "unknown"

@@ -31,6 +31,7 @@ from replicate.analysis.metrics import E_COLUMNS, image_paths
 from replicate.analysis.scan import LogError
 from replicate.cameras import CameraModel
 from replicate.geometry import Array, pose, rotation, transform_points
+from replicate.servo import outcome
 
 ERROR_LABELS = {
     "sp": ["$d_{01}$", "$d_{02}$", "$d_{12}$", r"$\xi_x$", r"$\xi_y$", r"$\xi_z$"],
@@ -65,7 +66,12 @@ def desired_points(log: Log) -> Array:
 
 
 def _title(log: Log) -> str:
-    status = "truncated" if log.truncated else log.frames["/servo"]["status"].iloc[-1]
+    """The run and how it ended, as its end-of-run screen says (``servo.outcome``)."""
+    if log.truncated:
+        return f"{log.name} s_{log.features}: truncated"
+    final = log.frames["/camera_pose"].iloc[-1]
+    translation_m = float(np.linalg.norm(_vector(final, ["tx", "ty", "tz"])))
+    status = outcome(log.frames["/servo"]["status"].iloc[-1], translation_m)
     return f"{log.name} s_{log.features}: {status}"
 
 

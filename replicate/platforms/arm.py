@@ -82,6 +82,7 @@ class Arm:
             p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
         self.dq_commanded = np.zeros(N_JOINTS)
         self.k = 0
+        self._seen: Observation | None = None  # this period's observation, until apply()
 
     def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
         try:
@@ -115,6 +116,14 @@ class Arm:
         )
 
     def observe(self) -> Observation:
+        """The scene now, rendered once a control period: until ``apply`` moves the arm,
+        observe() returns the same observation (the start-up check's initial image is the
+        loop's first)."""
+        if self._seen is None:
+            self._seen = self._observe()
+        return self._seen
+
+    def _observe(self) -> Observation:
         q, dq = self.joints()
         fMe = self.fMe()
         fMc = fMe @ self.eMc
@@ -172,6 +181,7 @@ class Arm:
     def apply(self, v_c: Array) -> None:
         dq = self.joint_velocities(v_c)
         self.dq_commanded = dq
+        self._seen = None
         if self.config.mode == "kinematic":
             q, _ = self.joints()
             for j, q_j in enumerate(q + dq * self.dt):
