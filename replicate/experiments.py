@@ -59,11 +59,10 @@ class Table:
         return value
 
     def positive(self, key: str, default: Any = _REQUIRED) -> Any:
-        """A positive number; an absent optional key gives its default (which may be None)."""
+        """A positive number from the file; an absent optional key gives its default as it
+        is (None: no bound)."""
         value = self.get(key, float, default)
-        if value is None and key not in self.data:
-            return None
-        if not value > 0:
+        if key in self.data and not value > 0:
             raise ExperimentError(f"{self.where}.{key} must be positive, got {value}")
         return value
 
