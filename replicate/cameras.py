@@ -53,14 +53,19 @@ class CameraModel:
 
     def projectable(self, P_c: ArrayLike) -> Array:
         """Whether points (..., 3) in the camera frame have an image: Z + xi_m |P| > 0."""
-        P_c = np.asarray(P_c, dtype=float)
-        return P_c[..., 2] + self.xi_m * np.linalg.norm(P_c, axis=-1) > 0
+        return self._denominator(np.asarray(P_c, dtype=float)) > 0
+
+    def _denominator(self, P_c: Array) -> Array:
+        """Z + xi_m |P| of points (..., 3): Z itself for a perspective camera."""
+        if self.xi_m == 0:
+            return P_c[..., 2]
+        return P_c[..., 2] + self.xi_m * np.linalg.norm(P_c, axis=-1)
 
     def project(self, P_c: ArrayLike) -> Array:
         """Pixels (..., 2) of points (..., 3) in the camera frame (SPEC 6). Points with no
         image (see ``projectable``) give non-finite or meaningless pixels."""
         P_c = np.asarray(P_c, dtype=float)
-        denom = P_c[..., 2] + self.xi_m * np.linalg.norm(P_c, axis=-1)
+        denom = self._denominator(P_c)
         x = P_c[..., 0] / denom
         y = P_c[..., 1] / denom
         return np.stack([self.fu * x + self.u0, self.fv * y + self.v0], axis=-1)

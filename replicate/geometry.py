@@ -35,6 +35,18 @@ def stack(arrays: list[ArrayLike], axis: int = -1) -> Array:
     return out.transpose((*range(axis), last, *range(axis, last)))
 
 
+def matrix(rows: list[list[ArrayLike]]) -> Array:
+    """The matrices (..., r, c) of entries given row by row, each of one shape (...) (or a
+    scalar, broadcast), written into one array with its first axis innermost in memory, as
+    ``stack([stack(row) for row in rows], axis=-2)`` gives them."""
+    shape = np.broadcast_shapes(*(np.shape(a) for row in rows for a in row))
+    out = np.empty((*shape, len(rows[0]), len(rows)), order="F").swapaxes(-1, -2)
+    for i, row in enumerate(rows):
+        for j, a in enumerate(row):
+            out[..., i, j] = a
+    return out
+
+
 def dot(a: Array, b: Array) -> Array:
     """a . b over the last axis of length 3, shape (...), summed in order whatever the
     memory layout (np.einsum's sum would depend on it)."""
@@ -233,7 +245,7 @@ def exp_twist(v_c: ArrayLike, dt: float) -> Array:
         [2 * (xz - yw), 2 * (yz + xw), -xx - yy + zz + ww],
     ]
     t = [rx + k1 * cx + k2 * ccx, ry + k1 * cy + k2 * ccy, rz + k1 * cz + k2 * ccz]
-    return _rigid(stack([stack(row) for row in R], axis=-2), stack(t))
+    return matrix([R[i] + [t[i]] for i in range(3)] + [[0.0, 0.0, 0.0, 1.0]])
 
 
 def pose_error(aMb: ArrayLike) -> tuple[Array, Array]:

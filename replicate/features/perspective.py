@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from replicate.features.base import FeatureSet
-from replicate.geometry import Array, stack
+from replicate.geometry import Array, matrix
 
 
 @dataclass(frozen=True)
@@ -28,12 +28,12 @@ class ImagePoint:
 
     def interaction(self, p_s: Array, ranges: Array, value: Array | None = None) -> Array:
         p = p_s[..., self.i, :]
-        x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+        xy = self.value(p_s) if value is None else value
+        x, y = xy[..., 0], xy[..., 1]
         inv_Z = 1.0 / (ranges[..., self.i] * p[..., 2])
-        zero = np.zeros_like(x)
-        row_x = [-inv_Z, zero, x * inv_Z, x * y, -(1 + x * x), y]
-        row_y = [zero, -inv_Z, y * inv_Z, 1 + y * y, -x * y, -x]
-        return stack([stack(row_x), stack(row_y)], axis=-2)
+        row_x = [-inv_Z, 0.0, x * inv_Z, x * y, -(1 + x * x), y]
+        row_y = [0.0, -inv_Z, y * inv_Z, 1 + y * y, -x * y, -x]
+        return matrix([row_x, row_y])
 
 
 def perspective_set(p_star: Array) -> FeatureSet:

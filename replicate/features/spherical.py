@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from replicate.features.base import FeatureSet, pair_dot
-from replicate.geometry import Array, cross, matmul, norm, stack, theta_u
+from replicate.geometry import Array, cross, matmul, matrix, norm, stack, theta_u
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ def L_w(xi: Array) -> Array:
         [0.5 * c - kb * a, diagonal - kb * b, -0.5 * a - kb * c],
         [-0.5 * b - kc * a, 0.5 * a - kc * b, diagonal - kc * c],
     ]
-    return stack([stack(row) for row in rows], axis=-2)
+    return matrix(rows)
 
 
 @dataclass(frozen=True)
