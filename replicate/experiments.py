@@ -334,4 +334,8 @@ def resolve(name: str) -> Experiment:
         if candidate.stem.upper() == key:
             return load(candidate)
     names = ", ".join(p.stem for p in available())
-    raise ExperimentError(f"unknown experiment {name!r}; choose one of {names} or a .toml file")
+    robots = [p.stem[1:] for p in available() if p.stem.startswith("B")]
+    numbers = f" ({robots[0]}..{robots[-1]} for the robot runs)" if robots else ""
+    raise ExperimentError(
+        f"unknown experiment {name!r}; choose one of {names}{numbers} or a .toml file"
+    )

@@ -73,6 +73,7 @@ def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
     ("args", "message"),
     [
         (("run", "A9"), "unknown experiment 'A9'"),
+        (("run", "9"), "B5 (1..5 for the robot runs) or a .toml file"),
         (("run", "nonexistent.toml"), "no such experiment file"),
         (("run", "A1", "--features", "qq"), "invalid choice"),
         (("frobnicate",), "invalid choice"),
