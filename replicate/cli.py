@@ -27,10 +27,11 @@ COMMAND_MODULES: tuple[str, ...] = ("replicate.analysis.cli", "replicate.sweep_c
 
 
 def cmd_list(_: argparse.Namespace) -> int:
-    for path in available():
-        exp = load(path)
+    experiments = [load(path) for path in available()]
+    width = max(len(exp.paper.figure) for exp in experiments)
+    for exp in experiments:
         sets = ",".join(exp.features)
-        print(f"{exp.name:4s} {exp.platform:12s} {sets:6s} {exp.paper.figure:12s} {exp.title}")
+        print(f"{exp.name:4s} {exp.platform:12s} {sets:6s} {exp.paper.figure:{width}s} {exp.title}")
     return 0
 
 
