@@ -15,24 +15,23 @@ import platform
 import subprocess
 import sys
 import tempfile
-import time
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
+from free_camera import best  # benchmarks/ is on sys.path when a script here runs
 
 # --max-angle and --max-translation: none (the defaults, 90 deg and 0.5 m) and the widest
 BOUNDS = {"default bounds (90 deg, 0.5 m)": [], "180 deg, 1 m": ["180", "1"]}
 
 
-def sweep_wall(n: int, workers: int, bounds: list[str], out: Path) -> float:
-    """The wall time (s) of one ``replicate sweep`` process."""
+def sweep(n: int, workers: int, bounds: list[str], out: Path) -> None:
+    """One ``replicate sweep`` process, its table written to ``out``."""
     args = [sys.executable, "-m", "replicate.cli", "sweep", "A1", "--n", str(n)]
     args += ["--workers", str(workers), "--quiet", "--out", str(out)]
     if bounds:
         args += ["--max-angle", bounds[0], "--max-translation", bounds[1]]
-    start = time.perf_counter()
     subprocess.run(args, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start
 
 
 def main() -> None:
@@ -48,7 +47,7 @@ def main() -> None:
         out = Path(tmp) / "sweep.parquet"
         for label, bounds in BOUNDS.items():
             for workers in (1, 2):
-                wall = min(sweep_wall(args.n, workers, bounds, out) for _ in range(args.repeat))
+                wall, _ = best(partial(sweep, args.n, workers, bounds, out), args.repeat)
                 steps = int(pd.read_parquet(out, columns=["steps"])["steps"].sum())
                 print(f"{label:36s} {workers:7d} {steps:11,d} {wall:7.2f} {steps / wall:11,.0f}")
 

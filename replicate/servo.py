@@ -31,6 +31,9 @@ STATUSES = (
 # A run whose image error converged with the camera farther than this from the desired
 # pose has reached another global minimum (the paper's A2 and A6 with s_pp).
 OTHER_MINIMUM_M = 0.01
+# A run has reached the desired pose when it ends within 1 mm and 0.1 degree of it.
+REACHED_M = 1e-3
+REACHED_DEG = 0.1
 
 
 class Sensor(Protocol):

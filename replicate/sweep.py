@@ -25,13 +25,12 @@ from replicate.batch import CONVERGED, DIVERGED, LOST, MAX_STEPS, SINGULAR, simu
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.geometry import Array, pose
+from replicate.servo import REACHED_DEG, REACHED_M
 
 if TYPE_CHECKING:
     import pandas as pd
 
 OUTCOMES = ("converged", "other_minimum", "diverged", "singular", "target_lost", "max_steps")
-CONVERGED_M = 1e-3  # converged: |e| < tolerance and the pose within 1 mm ...
-CONVERGED_DEG = 0.1  # ... and 0.1 degree of the desired one
 DEFAULT_FOV_DEG = 180.0  # the half-space in front of the camera: the paper's unbounded image
 DEFAULT_CHUNK = 2500
 SETS = ("sp", "pp")
@@ -129,7 +128,7 @@ def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -
 
 def outcomes(status: np.ndarray, translation_m: Array, rotation_deg: Array) -> np.ndarray:
     """The outcome of each run (OUTCOMES) from its servo status and final pose error."""
-    reached = (translation_m < CONVERGED_M) & (rotation_deg < CONVERGED_DEG)
+    reached = (translation_m < REACHED_M) & (rotation_deg < REACHED_DEG)
     code = np.select(
         [
             (status == CONVERGED) & reached,

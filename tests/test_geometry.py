@@ -1,8 +1,8 @@
 import numpy as np
 import scipy.linalg
+from helpers import FISHEYE, PERSPECTIVE
 from scipy.spatial.transform import Rotation
 
-from replicate.cameras import CameraModel
 from replicate.geometry import (
     exp_twist,
     inverse,
@@ -13,9 +13,6 @@ from replicate.geometry import (
     theta_u,
     transform_points,
 )
-
-PERSPECTIVE = CameraModel(600, 600, 320, 240, 640, 480)
-FISHEYE = CameraModel(722.91, 721.65, 315.61, 243.05, 640, 480, xi_m=1.71)
 
 
 def test_exp_twist_is_the_matrix_exponential_of_the_twist():

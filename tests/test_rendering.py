@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pytest
+from helpers import FISHEYE, PERSPECTIVE
 
 from replicate.cameras import CameraModel
 from replicate.geometry import inverse, pose, rotation, transform_points
@@ -22,8 +23,6 @@ from replicate.rendering import (
 from replicate.rendering.perspective import projection_matrix, view_matrix
 from replicate.vision import detect_dots
 
-PERSPECTIVE = CameraModel(600.0, 600.0, 320.0, 240.0, 640, 480)
-FISHEYE = CameraModel(722.91, 721.65, 315.61, 243.05, 640, 480, xi_m=1.71)
 wMo = pose([0.4, -0.2, 0.1], [0.0, 0.0, 0.35])  # the target away from the world origin
 
 

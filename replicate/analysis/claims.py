@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-CONVERGED_MM = 1.0  # converged: the final pose within 1 mm and 0.1 deg of the desired one
-CONVERGED_DEG = 0.1
+from replicate.servo import REACHED_DEG, REACHED_M
+
 ZERO_V_M_S = 1e-9  # a translational velocity below this is numerically zero
 TRANSLATES_M_S = 0.1  # s_pp under a pure rotation: translational velocities, > 0.1 m/s
 OTHER_MINIMUM_MM = 500.0  # image error converged with the pose more than 0.5 m off
@@ -38,8 +38,8 @@ def _converges(r: Row) -> tuple[str, bool]:
     )
     ok = (
         r["outcome"] == "converged"
-        and r["final_translation_mm"] < CONVERGED_MM
-        and r["final_rotation_deg"] < CONVERGED_DEG
+        and r["final_translation_mm"] < 1e3 * REACHED_M
+        and r["final_rotation_deg"] < REACHED_DEG
     )
     return measured, ok
 
@@ -61,7 +61,7 @@ def _straight(r: Row) -> tuple[str, bool]:
 
 CHECKS: dict[str, tuple[str, Callable[[Row], tuple[str, bool]]]] = {
     "converges": (
-        f"outcome converged, final pose within {CONVERGED_MM:g} mm and {CONVERGED_DEG:g} deg",
+        f"outcome converged, final pose within {1e3 * REACHED_M:g} mm and {REACHED_DEG:g} deg",
         _converges,
     ),
     "rotation_only": (
