@@ -76,6 +76,8 @@ class Table:
 
     def vector(self, key: str, n: int, default: Any = _REQUIRED) -> Array:
         value = self.get(key, list, default)
+        if value is None:
+            return None
         if len(value) != n or not all(
             isinstance(x, int | float) and not isinstance(x, bool) for x in value
         ):

@@ -19,16 +19,16 @@ from replicate.geometry import (
     theta_u,
     transform_points,
 )
-from replicate.platforms.kinematics import (
+from replicate.robots.base import eJe, twist_transform
+from replicate.robots.viper850 import (
     JOINT_LIMITS,
     MANIPULABILITY_MIN,
     URDF_PATH,
-    eJe,
+    VIPER850,
     fJe,
     fMe,
     inverse_kinematics,
     manipulability,
-    twist_transform,
 )
 
 eMc = pose([0.0, 0.0, 0.06], [0.0, 0.0, 0.0])
@@ -137,7 +137,7 @@ def test_jacobians_match_finite_differences() -> None:
             # fJe: velocity of e's origin and angular velocity, both in f.
             fJe_fd[:3, i] = (fMe_plus[:3, 3] - fMe_minus[:3, 3]) / (2 * h)
             fJe_fd[3:, i] = theta_u(fMe_plus[:3, :3] @ fMe_minus[:3, :3].T) / (2 * h)
-        assert np.linalg.norm(eJe(q) - eJe_fd) < 1e-6 * np.linalg.norm(eJe_fd)
+        assert np.linalg.norm(eJe(VIPER850, q) - eJe_fd) < 1e-6 * np.linalg.norm(eJe_fd)
         assert np.linalg.norm(fJe(q) - fJe_fd) < 1e-6 * np.linalg.norm(fJe_fd)
 
 

@@ -1,10 +1,12 @@
-"""The eye-in-hand camera on a simulated 6-DOF arm (the Viper 850 of urdf/viper850.urdf).
+"""The eye-in-hand camera on a simulated arm (a ``replicate.robots`` robot: the Viper 850, the
+Panda).
 
 A camera velocity v_c is turned into joint velocities through the hand-eye transform the
 controller *believes*, ``eMc_hat``, and the arm's Jacobian (as ViSP's vpRobotViper850 does
-for a velocity in the camera frame):
+for a velocity in the camera frame; ``eJe(q)^-1 v_e`` for a 6-joint robot, a damped
+pseudo-inverse with a null-space term for a redundant one):
 
-    v_e = eVc_hat v_c,    dq/dt = eJe(q)^-1 v_e,
+    v_e = eVc_hat v_c,    dq/dt = robot.joint_velocities(q, v_e)
 
 then either driven by pybullet's velocity motors, within the URDF's effort limits, with
 physics stepping under gravity and the exact MLCP solver (``dynamic``; replicate.bullet says
@@ -27,17 +29,10 @@ from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.arm_config import ArmConfig
 from replicate.platforms.base import Observation
-from replicate.platforms.kinematics import (
-    JOINT_LIMITS,
-    URDF_PATH,
-    eJe,
-    inverse_kinematics,
-    twist_transform,
-)
+from replicate.robots import ROBOTS
+from replicate.robots.base import twist_transform
 from replicate.rendering import Renderer, load_target
 
-N_JOINTS = 6
-EE_LINK = 6  # the link after the fixed joint ee_joint
 JOINTS_SCHEMA = {
     "title": "replicate.Joints",
     "description": "Joint angles (rad) and velocities (rad/s) of the arm.",
@@ -71,22 +66,27 @@ class Arm:
         self.fMcd = self.fMo @ inverse(exp.cdMo.M)
         self.eMc = config.true_eMc.M
         self.eVc_hat = twist_transform(config.believed_eMc.M)
-        self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, config.q_seed)
+        self.model = ROBOTS[config.robot]
+        q_seed = self.model.q_seed if config.q_seed is None else config.q_seed
+        self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, q_seed)
         self.client = connect(config.physics_dt, gravity=True)
-        self.robot = p.loadURDF(str(URDF_PATH), useFixedBase=True, physicsClientId=self.client)
+        self.robot = p.loadURDF(
+            str(self.model.urdf_path), useFixedBase=True, physicsClientId=self.client
+        )
         load_target(self.client, self.fMo)
+        self.joint_ids = list(self.model.joint_indices)
         self.efforts = [
-            p.getJointInfo(self.robot, j, physicsClientId=self.client)[10] for j in range(N_JOINTS)
+            p.getJointInfo(self.robot, j, physicsClientId=self.client)[10] for j in self.joint_ids
         ]
-        for j, q_j in enumerate(self.q0):
+        for j, q_j in zip(self.joint_ids, self.q0, strict=True):
             p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
-        self.dq_commanded = np.zeros(N_JOINTS)
+        self.dq_commanded = np.zeros(len(self.joint_ids))
         self.k = 0
         self._seen: Observation | None = None  # this period's observation, until apply()
 
     def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
         try:
-            return inverse_kinematics(fMc @ inverse(self.eMc), q_seed)
+            return self.model.inverse_kinematics(fMc @ inverse(self.eMc), q_seed)
         except ValueError as exc:
             raise ExperimentError(
                 f"initial pose unreachable by the arm: {str(exc).split(': ', 1)[-1]}"
@@ -94,13 +94,14 @@ class Arm:
 
     def joints(self) -> tuple[Array, Array]:
         """Measured joint angles (rad) and velocities (rad/s)."""
-        states = p.getJointStates(self.robot, range(N_JOINTS), physicsClientId=self.client)
+        states = p.getJointStates(self.robot, self.joint_ids, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def fMe(self) -> Array:
         """The end-effector pose as pybullet's simulated arm has it."""
         state = p.getLinkState(
-            self.robot, EE_LINK, computeForwardKinematics=True, physicsClientId=self.client
+            self.robot, self.model.ee_link, computeForwardKinematics=True,
+            physicsClientId=self.client,
         )
         M = np.eye(4)
         M[:3, :3] = Rotation.from_quat(state[5]).as_matrix()
@@ -159,7 +160,8 @@ class Arm:
 
     def _joint_limit(self, q: Array) -> tuple[str, str] | None:
         """("joint_limit", reason) when a joint is within arm.joint_margin_deg of a limit."""
-        margin = np.degrees(np.minimum(q - JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1] - q))
+        limits = self.model.joint_limits
+        margin = np.degrees(np.minimum(q - limits[:, 0], limits[:, 1] - q))
         near = np.flatnonzero(margin < self.config.joint_margin_deg)
         if not len(near):
             return None
@@ -174,9 +176,9 @@ class Arm:
         return self._observation(self.fMcd, {})
 
     def joint_velocities(self, v_c: Array) -> Array:
-        """dq/dt = eJe(q)^-1 eVc_hat v_c."""
+        """dq/dt for the end-effector twist eVc_hat v_c (the robot resolves it)."""
         q, _ = self.joints()
-        return np.linalg.solve(eJe(q), self.eVc_hat @ v_c)
+        return self.model.joint_velocities(q, self.eVc_hat @ v_c)
 
     def apply(self, v_c: Array) -> None:
         dq = self.joint_velocities(v_c)
@@ -184,11 +186,11 @@ class Arm:
         self._seen = None
         if self.config.mode == "kinematic":
             q, _ = self.joints()
-            for j, q_j in enumerate(q + dq * self.dt):
-                p.resetJointState(self.robot, j, q_j, dq[j], physicsClientId=self.client)
+            for j, q_j, dq_j in zip(self.joint_ids, q + dq * self.dt, dq, strict=True):
+                p.resetJointState(self.robot, j, q_j, dq_j, physicsClientId=self.client)
         else:
             p.setJointMotorControlArray(
-                self.robot, range(N_JOINTS), p.VELOCITY_CONTROL,
+                self.robot, self.joint_ids, p.VELOCITY_CONTROL,
                 targetVelocities=dq.tolist(), forces=self.efforts, physicsClientId=self.client,
             )  # fmt: skip
             for _ in range(self.substeps):

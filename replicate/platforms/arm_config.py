@@ -22,10 +22,11 @@ ARM_MODES = ("dynamic", "kinematic")
 class ArmConfig:
     """The arm, its camera mounting and the image processing of a robot experiment."""
 
+    robot: str  # a name in replicate.robots.ROBOTS
     fMo: Pose  # the target in the robot base frame f
     mode: str  # "dynamic": pybullet velocity motors and physics; "kinematic": exact q += dq dt
     physics_dt: float  # the physics step (s); the control period is a whole number of them
-    q_seed: Array  # the seed (rad) of the inverse kinematics of the initial camera pose
+    q_seed: Array | None  # the seed (rad) of the IK of the initial pose; None: the robot's
     true_eMc: Pose  # the camera on the end effector, as mounted
     believed_eMc: Pose  # the camera on the end effector, as the controller believes
     supersampling: int  # render at k times the resolution, then area-average
@@ -51,11 +52,16 @@ def parse_arm(t: Table) -> ArmConfig:
         raise ExperimentError("vision.supersampling must be an integer >= 1")
     if image_every < 0:
         raise ExperimentError("vision.image_every must be >= 0 (0 logs no image)")
+    from replicate.robots import ROBOTS
+
+    robot = arm.choice("robot", ROBOTS.names(), "viper850")
+    n_joints = len(ROBOTS[robot].joint_names)
     config = ArmConfig(
+        robot=robot,
         fMo=Pose.read(arm, "fMo"),
         mode=arm.choice("mode", ARM_MODES),
         physics_dt=physics_dt,
-        q_seed=arm.vector("q_seed", 6),
+        q_seed=arm.vector("q_seed", n_joints, None),
         true_eMc=Pose.read(hand_eye, "true"),
         believed_eMc=Pose.read(hand_eye, "believed"),
         supersampling=supersampling,

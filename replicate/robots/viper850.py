@@ -1,4 +1,4 @@
-"""Kinematics of the Adept Viper 850 as ViSP models it (vpViper, vpViper850).
+"""The Adept Viper 850 as ViSP models it (vpViper, vpViper850).
 
 Classic Denavit-Hartenberg: frame i is frame i-1 moved by
 ``T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` with ``theta_i = q_i + offset_i``, and
@@ -11,12 +11,14 @@ arm for pybullet, its URDF joint angles equal to ``q``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from replicate.geometry import Array, skew, theta_u
+from replicate.geometry import Array, theta_u
+from replicate.robots.base import eJe, yoshikawa
 
 # Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
 DH: Array = np.array(
@@ -34,6 +36,8 @@ JOINT_LIMITS: Array = np.deg2rad(
     [[-170, 170], [-190, 45], [-29, 256], [-190, 190], [-120, 120], [-360, 360]]
 ).astype(float)
 URDF_PATH = Path(__file__).resolve().parents[2] / "urdf" / "viper850.urdf"
+JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
+EE_LINK = 6  # the pybullet link after the fixed joint ee_joint: frame e
 
 # |det J| (m^3) below which a configuration counts as near-singular. For this arm
 # |det fJe| = |det J_wrist| |sin q5|, J_wrist the 3x3 position Jacobian of the wrist centre
@@ -82,32 +86,9 @@ def fJe(q: ArrayLike) -> Array:
     return np.vstack([np.cross(z, fMi[-1, :3, 3] - p).T, z.T])
 
 
-def eJe(q: ArrayLike) -> Array:
-    """The Jacobian with ``(v, w) = eJe(q) dq/dt`` in frame e (vpViper::get_eJe).
-
-    ``eJe = [[eRf, 0], [0, eRf]] fJe``, eRf the transpose of fMe's rotation: a change of
-    the axes only, since both give the velocity of e's origin (not ``eVf fJe``).
-    """
-    return np.kron(np.eye(2), fMe(q)[:3, :3].T) @ fJe(q)
-
-
-def twist_transform(aMb: ArrayLike) -> Array:
-    """The velocity twist matrix ``aVb = [[aRb, [atb]x aRb], [0, aRb]]`` (vpVelocityTwistMatrix).
-
-    It maps a twist ``(v, w)`` expressed in frame b (v: velocity of b's origin) to the same
-    rigid motion expressed in frame a (v: velocity of the point at a's origin).
-    """
-    aMb = np.asarray(aMb, dtype=float)
-    R, t = aMb[:3, :3], aMb[:3, 3]
-    aVb = np.zeros((6, 6))
-    aVb[:3, :3] = aVb[3:, 3:] = R
-    aVb[:3, 3:] = skew(t) @ R
-    return aVb
-
-
 def manipulability(q: ArrayLike) -> float:
     """Yoshikawa's measure ``sqrt(det(J J^T)) = |det fJe(q)|`` (m^3), 0 at a singularity."""
-    return float(abs(np.linalg.det(fJe(q))))
+    return yoshikawa(fJe(q))
 
 
 def _pose_residual(fMe_target: Array, fMe_q: Array) -> Array:
@@ -161,3 +142,35 @@ def inverse_kinematics(
             f"{manipulability(q):.2g} m^3 < {MANIPULABILITY_MIN}); try a pose away from it"
         )
     return q
+
+
+@dataclass(frozen=True)
+class Viper850:
+    """The Viper 850 as a ``replicate.robots.base.Robot``: six joints, so an end-effector
+    twist has exactly one joint velocity, ``dq/dt = eJe(q)^-1 v_e`` (vpRobotViper850)."""
+
+    name: str = "viper850"
+    urdf_path: Path = URDF_PATH
+    joint_names: tuple[str, ...] = JOINT_NAMES
+    joint_indices: tuple[int, ...] = tuple(range(6))
+    ee_link: int = EE_LINK
+    joint_limits: Array = field(default_factory=lambda: JOINT_LIMITS)
+    q_seed: Array = field(default_factory=lambda: np.array([0.0, -1.25, 2.9, 0.0, 1.5, np.pi]))
+
+    def fMe(self, q: ArrayLike) -> Array:
+        return fMe(q)
+
+    def fJe(self, q: ArrayLike) -> Array:
+        return fJe(q)
+
+    def inverse_kinematics(self, fMe_target: ArrayLike, q_seed: ArrayLike) -> Array:
+        return inverse_kinematics(fMe_target, q_seed)
+
+    def joint_velocities(self, q: ArrayLike, v_e: ArrayLike) -> Array:
+        return np.linalg.solve(eJe(self, q), np.asarray(v_e, dtype=float))
+
+    def manipulability(self, q: ArrayLike) -> float:
+        return manipulability(q)
+
+
+VIPER850 = Viper850()
