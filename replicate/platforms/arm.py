@@ -29,9 +29,9 @@ from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.arm_config import ArmConfig
 from replicate.platforms.base import Observation
+from replicate.rendering import Renderer, load_target
 from replicate.robots import ROBOTS
 from replicate.robots.base import twist_transform
-from replicate.rendering import Renderer, load_target
 
 JOINTS_SCHEMA = {
     "title": "replicate.Joints",
@@ -100,7 +100,9 @@ class Arm:
     def fMe(self) -> Array:
         """The end-effector pose as pybullet's simulated arm has it."""
         state = p.getLinkState(
-            self.robot, self.model.ee_link, computeForwardKinematics=True,
+            self.robot,
+            self.model.ee_link,
+            computeForwardKinematics=True,
             physicsClientId=self.client,
         )
         M = np.eye(4)
