@@ -57,7 +57,7 @@ def measure(name: str, steps: int) -> tuple[Timings, float, int]:
     setup.platform.apply = timed(timings, "physics", setup.platform.apply)
     with (
         tempfile.TemporaryDirectory() as tmp,
-        Recorder(Path(tmp) / "b.mcap", exp.to_json(), features) as rec,
+        Recorder(Path(tmp) / "b.mcap", exp.to_json(), setup.description(3)) as rec,
     ):
         rec.write = timed(timings, "logging", rec.write)
         rec.write_image = timed(timings, "logging", rec.write_image)

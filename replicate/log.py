@@ -1,13 +1,15 @@
 """MCAP logs: one file per run, JSON messages with JSON-Schema schemas (docs/log-format.md).
 
-The metadata record ``experiment`` holds the resolved experiment as JSON, the feature set
-the run servoed and the package version; each channel is registered the first time a
+The metadata record ``experiment`` holds the resolved experiment as JSON, the package
+version and the run's ``RunDescription`` (feature set, labels, points, joints, camera), from
+which a reader sizes every table; each channel is registered the first time a
 message is written to it. Message times are simulated time in nanoseconds.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -90,6 +92,29 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 
+@dataclass(frozen=True)
+class RunDescription:
+    """What a reader needs to size a log's tables without knowing the components: the
+    feature set's name and labels, the number of servoed points, the joint names (empty
+    without an arm) and the camera model with its parameters."""
+
+    features: str
+    labels: tuple[str, ...]
+    n_points: int
+    joint_names: tuple[str, ...]
+    camera: dict[str, Any]
+
+    def metadata(self) -> dict[str, str]:
+        """The fields as MCAP metadata values (strings; lists and tables as JSON)."""
+        return {
+            "features": self.features,
+            "labels": json.dumps(list(self.labels)),
+            "n_points": str(self.n_points),
+            "joint_names": json.dumps(list(self.joint_names)),
+            "camera": json.dumps(self.camera, sort_keys=True),
+        }
+
+
 def encode(payload: dict[str, Any]) -> bytes:
     """Compact, deterministic JSON (floats as Python's shortest round-trip repr)."""
     return json.dumps(payload, separators=(",", ":"), allow_nan=True).encode()
@@ -100,7 +125,11 @@ class Recorder:
     summary and index written) however the run ends."""
 
     def __init__(
-        self, path: Path, experiment_json: str, features: str, chunk_size: int = 64 * 1024
+        self,
+        path: Path,
+        experiment_json: str,
+        description: RunDescription,
+        chunk_size: int = 64 * 1024,
     ) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
@@ -109,7 +138,11 @@ class Recorder:
         self._writer.start(profile="", library=f"fomena-vs-replicator {__version__}")
         self._writer.add_metadata(
             "experiment",
-            {"experiment": experiment_json, "features": features, "version": __version__},
+            {
+                "experiment": experiment_json,
+                "version": __version__,
+                **description.metadata(),
+            },
         )
         self._channels: dict[str, int] = {}
 

@@ -4,7 +4,7 @@ the servo loop with its log."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,7 @@ from replicate.experiments import Experiment, ExperimentError
 from replicate.faults import FaultySensor
 from replicate.features import make_feature_set
 from replicate.geometry import inverse, transform_points
-from replicate.log import Recorder
+from replicate.log import Recorder, RunDescription
 from replicate.platforms.base import Observation, Platform
 from replicate.platforms.free_camera import FreeCamera
 from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement
@@ -28,6 +28,17 @@ class Setup:
     platform: Platform
     sensor: Sensor
     law: ControlLaw
+
+    def description(self, n_points: int) -> RunDescription:
+        """What the log says of this run's components (replicate.log.RunDescription)."""
+        fs, camera = self.law.features, self.sensor.camera
+        return RunDescription(
+            features=fs.name,
+            labels=fs.labels,
+            n_points=n_points,
+            joint_names=getattr(getattr(self.platform, "model", None), "joint_names", ()),
+            camera={"model": camera.kind, **asdict(camera)},
+        )
 
 
 def _initial_truth(exp: Experiment) -> Observation:
@@ -115,7 +126,7 @@ def run(
     setup = build(exp, features)
     try:
         with (
-            Recorder(log_path, exp.to_json(), features) as recorder,
+            Recorder(log_path, exp.to_json(), setup.description(len(exp.points))) as recorder,
             tqdm(
                 total=exp.stop.max_steps, desc=f"{exp.name} s_{features}", unit="step",
                 disable=None if progress else True, leave=False,

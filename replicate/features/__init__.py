@@ -1,32 +1,30 @@
-"""Feature sets by name: ``sp`` (the paper's, eq. 18) and ``pp`` (classical, eq. 21)."""
+"""Feature sets by name (``features`` in an experiment file, ``--features``): each is one
+module with a factory ``(p_star, pair) -> FeatureSet``, registered here with one line.
+
+- ``sp``: the paper's s_sp = (d01, d02, d12, xi) (eq. 18);
+- ``pp``: the classical perspective coordinates s_pp (eq. 21).
+"""
 
 from __future__ import annotations
 
-from replicate.features.base import Feature, FeatureSet
-from replicate.features.perspective import ImagePoint, perspective_set
-from replicate.features.spherical import Distance, OrientationXi, spherical_set
-from replicate.geometry import Array
+from collections.abc import Callable
 
-FEATURE_SETS = ("sp", "pp")
+from replicate.features.base import Feature, FeatureSet
+from replicate.geometry import Array
+from replicate.registry import Registry
+
+FeatureSetFactory = Callable[[Array, tuple[int, int]], FeatureSet]
+"""A feature set with its desired value at the unit vectors p_star (n, 3); ``pair`` is the
+point pair (i, j) of a set that uses one (s_sp's xi)."""
+
+FEATURE_SETS: Registry[FeatureSetFactory] = Registry("feature set")
+FEATURE_SETS.add("sp", "replicate.features.spherical:spherical_set")
+FEATURE_SETS.add("pp", "replicate.features.perspective:perspective_set")
 
 
 def make_feature_set(name: str, p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:
     """The feature set ``name`` with its desired value at the unit vectors p_star."""
-    if name == "sp":
-        return spherical_set(p_star, pair)
-    if name == "pp":
-        return perspective_set(p_star)
-    raise ValueError(f"unknown feature set {name!r}: choose one of {', '.join(FEATURE_SETS)}")
+    return FEATURE_SETS[name](p_star, pair)
 
 
-__all__ = [
-    "FEATURE_SETS",
-    "Distance",
-    "Feature",
-    "FeatureSet",
-    "ImagePoint",
-    "OrientationXi",
-    "make_feature_set",
-    "perspective_set",
-    "spherical_set",
-]
+__all__ = ["FEATURE_SETS", "Feature", "FeatureSet", "FeatureSetFactory", "make_feature_set"]

@@ -36,9 +36,10 @@ class ImagePoint:
         return matrix([row_x, row_y])
 
 
-def perspective_set(p_star: Array) -> FeatureSet:
-    """s_pp = (x0, y0, x1, y1, x2, y2) with its desired value at the unit vectors p_star."""
-    features = tuple(ImagePoint(i) for i in range(3))
+def perspective_set(p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:
+    """s_pp = (x0, y0, x1, y1, ...) of every point, with its desired value at the unit
+    vectors p_star (n, 3); ``pair`` is unused (the set has no point pair)."""
+    features = tuple(ImagePoint(i) for i in range(len(p_star)))
     s_star = np.concatenate([f.value(p_star) for f in features], axis=-1)
-    labels = ("x0", "y0", "x1", "y1", "x2", "y2")
+    labels = tuple(f"{axis}{f.i}" for f in features for axis in "xy")
     return FeatureSet("pp", features, s_star, labels)
