@@ -38,9 +38,6 @@ class NoLog:
     def write(self, *args: Any) -> None:
         pass
 
-    def write_image(self, *args: Any) -> None:
-        pass
-
 
 def best(fn: Any, repeat: int) -> tuple[float, Any]:
     """The shortest wall time of ``repeat`` calls, and the last result."""

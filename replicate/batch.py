@@ -1,8 +1,9 @@
 """Many free-flying-camera runs at once: the servo loop vectorised over runs.
 
-Each run follows ``servo.servo`` step for step: the same exact sensing through the camera
-model, features, Lhat, velocity (saturated as the experiment says), SE(3) integration and
-stopping rules, in the same order, with the poses of all runs stacked in one array. Runs
+Each run follows ``servo.servo`` step for step: the same exact sensor
+(``ExactSensor.project``), features, Lhat, velocity (saturated as the experiment says),
+SE(3) integration and stopping rule (``replicate.stopping``, vectorised), with the poses of
+all runs stacked in one array. Runs
 that stop leave the batch (the arrays are compacted), so the work per step is
 proportional to the runs still going.
 
@@ -33,15 +34,16 @@ from replicate.geometry import (
 )
 from replicate.linalg import cond3_bound, cond_exceeds
 from replicate.runner import build
+from replicate.status import Status, final_status
+from replicate.stopping import CODES, RUNNING, Exceeds, code, stopping_rule
 
-STATUSES = ("running", "converged", "max_steps", "diverged", "singular", "lost_feature")
-RUNNING, CONVERGED, MAX_STEPS, DIVERGED, SINGULAR, LOST = range(len(STATUSES))
+LOST, MAX_STEPS = code(Status.LOST_FEATURE), code(Status.MAX_STEPS)
 
 
 @dataclass
 class BatchResult:
-    """Per run: its servo status (an index into STATUSES), steps, final |e| (that of the last
-    measured step; NaN if none was) and final pose c*Mc."""
+    """Per run: its stopping rule's status (a code into replicate.stopping.CODES), steps,
+    final |e| (that of the last measured step; NaN if none was) and final pose c*Mc."""
 
     status: np.ndarray
     steps: np.ndarray
@@ -50,7 +52,9 @@ class BatchResult:
 
     @property
     def statuses(self) -> list[str]:
-        return [STATUSES[c] for c in self.status]
+        """The final statuses, other_minimum told apart (replicate.status)."""
+        names = np.array([str(CODES[c]) for c in self.status], dtype=object)
+        return list(final_status(names, self.final_translation_m, self.final_rotation_deg))
 
     @property
     def final_translation_m(self) -> Array:
@@ -59,6 +63,12 @@ class BatchResult:
     @property
     def final_rotation_deg(self) -> Array:
         return np.degrees(pose_error(self.cdMc)[1])
+
+
+def exceeds(L: Array, bound: Array, seen: np.ndarray) -> Exceeds:
+    """The stopping rule's condition test for a batch: cond(L) > threshold for the runs
+    asked about that see every point, the SVD only where the cheap ``bound`` exceeds it."""
+    return lambda rows, threshold: cond_exceeds(L, bound, threshold, rows & seen)
 
 
 StepCallback = Callable[[int, np.ndarray, Array], None]
@@ -95,7 +105,7 @@ def simulate(
         raise ValueError(f"{exp.name}: batched runs do not inject measurement faults")
     setup = build(exp, features)
     law, sensor, stop, control = setup.law, setup.sensor, exp.stop, exp.control
-    fs, camera, oP, cdMo = law.features, sensor.camera, setup.platform.oP, setup.platform.cdMo
+    fs, oP, cdMo = law.features, setup.platform.oP, setup.platform.cdMo
     cos_half_fov = None if fov_deg is None else np.cos(np.radians(fov_deg) / 2)
     block = fs.translational_block if stop.max_cond_Lv is not None else None
     saturated = control.max_v is not None or control.max_w is not None
@@ -113,35 +123,30 @@ def simulate(
         while len(runs):
             if on_step is not None:
                 on_step(k, runs, cdMo @ oMc)
-            # sensing, as ExactSensor: a point with no image, or outside the image or the
-            # field of view, is lost
+            # sensing by the exact sensor; a point outside the field of view is lost too
             P_c = transform_points(inverse(oMc), oP)
             ranges = norm(P_c)
-            visible = camera.projectable(P_c)
+            _, p_s, visible, inside = sensor.project(P_c)
+            visible &= inside
             if cos_half_fov is not None:
                 visible &= P_c[..., 2] > cos_half_fov * ranges
-            pixels = camera.project(P_c)
-            if sensor.require_in_image:
-                visible &= camera.in_image(pixels)
-            p_s = runs_inner(camera.lift(pixels))
+            p_s = runs_inner(p_s)
             s = fs.value(p_s)
             e = fs.error(s)
             e_norm = np.sqrt((e * e).sum(axis=-1))
             if k == 0:
                 e0 = e_norm
-            Lhat = np.broadcast_to(law.Lhat(p_s, ranges, s), (*e.shape, e.shape[-1]))
+            truth = ranges if law.depths.uses_truth else None
+            Lhat = np.broadcast_to(law.Lhat(p_s, truth, s), (*e.shape, e.shape[-1]))
             v, cond_bound = law.velocity_and_cond_bound(Lhat, e)
-            # the stopping rules, in servo's order
-            now = np.where(visible.all(axis=-1), RUNNING, LOST).astype(np.int8)
-            going = now == RUNNING
-            now[going & (~np.isfinite(e_norm) | (e_norm > stop.divergence * e0))] = DIVERGED
-            now[(now == RUNNING) & (e_norm < stop.tolerance)] = CONVERGED
-            if block is not None:
-                L_v = Lhat[..., block, block]
-                now[cond_exceeds(L_v, cond3_bound(L_v), stop.max_cond_Lv, now == RUNNING)] = (
-                    SINGULAR
-                )
-            now[cond_exceeds(Lhat, cond_bound, stop.singular_cond, now == RUNNING)] = SINGULAR
+            seen = visible.all(axis=-1)
+            L_v = Lhat[..., block, block] if block is not None else None
+            now = stopping_rule(
+                stop, e_norm, e0,
+                None if L_v is None else exceeds(L_v, cond3_bound(L_v), seen),
+                exceeds(Lhat, cond_bound, seen),
+            )  # fmt: skip
+            now[~seen] = LOST
             if k >= stop.max_steps:
                 now[now == RUNNING] = MAX_STEPS
             done = now != RUNNING

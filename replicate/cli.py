@@ -20,7 +20,7 @@ from replicate.errors import UsageError
 from replicate.experiments import ExperimentError, available, load, resolve
 from replicate.features import FEATURE_SETS
 from replicate.runner import run
-from replicate.servo import summary_lines
+from replicate.screen import summary_lines
 
 EXIT_USAGE = 2
 COMMAND_MODULES: tuple[str, ...] = ("replicate.analysis.cli", "replicate.sweep_cli")

@@ -19,12 +19,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from replicate.config import ExperimentError, Table
 from replicate.features import FeatureSet
 from replicate.geometry import Array
 from replicate.linalg import solve_with_cond_bound
 
 MATRICES = ("current", "desired", "mean")
 DEPTHS = ("true", "scaled", "desired")
+TRUTH_DEPTHS = ("true", "scaled")
+"""The depth models that take the true ranges from the simulator (the paper's simulations,
+by design); "desired" estimates them from the desired image alone."""
+
+
+@dataclass(frozen=True)
+class Control:
+    """The [control] section of an experiment file."""
+
+    gain: float  # lambda (1/s)
+    dt: float  # control period (s)
+    matrix: str  # one of MATRICES
+    depths: str  # one of DEPTHS
+    depth_scale: Array | None  # a_i for depths = "scaled", one per point (None: all 1)
+    pair: tuple[int, int]  # the point pair (i, j) of a set that uses one (s_sp's xi)
+    max_v: float | None = None  # velocity saturation (m/s, per component), None: none
+    max_w: float | None = None  # (rad/s, per component)
+
+    @staticmethod
+    def read(t: Table) -> Control:
+        c = t.table("control")
+        depths = c.choice("depths", DEPTHS)
+        scale = c.vector("depth_scale", None, None)
+        if scale is not None and (scale <= 0).any():
+            raise ExperimentError("control.depth_scale: the factors a_i must be positive")
+        pair = c.get("pair", list, [0, 1])
+        if (
+            len(pair) != 2
+            or not all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in pair)
+            or pair[0] == pair[1]
+        ):
+            raise ExperimentError("control.pair: expected two different point indices")
+        control = Control(
+            c.positive("gain"), c.positive("dt"), c.choice("matrix", MATRICES), depths, scale,
+            (pair[0], pair[1]), c.positive("max_v", None), c.positive("max_w", None),
+        )  # fmt: skip
+        c.done()
+        return control
 
 
 def thales_depth(p_star: Array, side: float, i: int = 0, j: int = 1) -> float:
@@ -40,11 +79,19 @@ class DepthModel:
     """How the controller estimates the ranges |P_i| it puts into Lhat."""
 
     kind: str  # one of DEPTHS
-    scale: Array  # a_i, used by "scaled"
+    scale: Array | float  # a_i, used by "scaled"
     desired_depth: float  # P*_z, used by "desired"
 
-    def ranges(self, p_s: Array, true_ranges: Array) -> Array:
-        """|Phat_i| for unit vectors p_s (..., n, 3) and the true ranges (..., n)."""
+    @property
+    def uses_truth(self) -> bool:
+        """Whether the model takes the simulator's true ranges (TRUTH_DEPTHS)."""
+        return self.kind in TRUTH_DEPTHS
+
+    def ranges(self, p_s: Array, true_ranges: Array | None) -> Array:
+        """|Phat_i| for unit vectors p_s (..., n, 3); ``true_ranges`` (..., n), the truth
+        the simulation hands the controller, is given exactly when ``uses_truth``."""
+        if self.uses_truth != (true_ranges is not None):
+            raise ValueError(f"depths {self.kind!r}: true ranges given iff uses_truth")
         if self.kind == "true":
             return true_ranges
         if self.kind == "scaled":
@@ -62,9 +109,10 @@ class ControlLaw:
     depths: DepthModel
     L_star: Array  # L(s*, P*hat), the desired matrix
 
-    def Lhat(self, p_s: Array, true_ranges: Array, s: Array | None = None) -> Array:
+    def Lhat(self, p_s: Array, true_ranges: Array | None, s: Array | None = None) -> Array:
         """The matrix the controller inverts at the current measurement (``s``, the features
-        there, if the caller has them)."""
+        there, if the caller has them); ``true_ranges`` is the truth the simulation hands
+        a depth model that uses it (``depths.uses_truth``), None otherwise."""
         if self.matrix == "desired":
             return self.L_star
         L = self.features.interaction(p_s, self.depths.ranges(p_s, true_ranges), s)
@@ -72,8 +120,14 @@ class ControlLaw:
 
     def velocity(self, Lhat: Array, e: Array) -> Array:
         """v_c = -lambda Lhat^-1 e (eq. 19); with s_sp this is eq. (20) through the
-        block-triangular inverse: v = -lambda L_v^-1 e_t, w = L_wv v + lambda xi."""
-        return -self.gain * np.linalg.solve(Lhat, e[..., None])[..., 0]
+        block-triangular inverse: v = -lambda L_v^-1 e_t, w = L_wv v + lambda xi.
+
+        A set of m != 6 features (Lhat (..., m, 6)) takes the Moore-Penrose pseudo-inverse,
+        v_c = -lambda Lhat^+ e, as ViSP's vpServo does: for m > 6 and Lhat of rank 6 the
+        least-squares solution, argmin |Lhat v_c + lambda e|."""
+        if Lhat.shape[-2] == Lhat.shape[-1]:
+            return -self.gain * np.linalg.solve(Lhat, e[..., None])[..., 0]
+        return -self.gain * (np.linalg.pinv(Lhat) @ e[..., None])[..., 0]
 
     def velocity_and_cond_bound(self, Lhat: Array, e: Array) -> tuple[Array, Array]:
         """v_c as ``velocity`` (to round-off) for a batch (..., 6, 6), and an upper bound
@@ -91,7 +145,8 @@ def control_law(
     depths: DepthModel,
 ) -> ControlLaw:
     """A ControlLaw whose desired matrix is L(s*, P*hat) at the desired unit vectors."""
-    L_star = features.interaction(p_star, depths.ranges(p_star, true_ranges_star))
+    truth = true_ranges_star if depths.uses_truth else None
+    L_star = features.interaction(p_star, depths.ranges(p_star, truth))
     return ControlLaw(features, gain, matrix, depths, L_star)
 
 

@@ -1,140 +1,34 @@
 """Experiments as data: TOML files in experiments/, parsed strictly into dataclasses.
 
-Every number the paper leaves open is stated in the file; an unknown key, a missing one,
-a value of the wrong type or out of range is an ``ExperimentError`` whose one-line message
-names the key and the fix. Sections belonging to one platform (the arm's) are parsed by
-that platform's own schema (``PLATFORM_SECTIONS``).
+Every number the paper leaves open is stated in the file. Each section is read by the
+component that owns it (replicate.config says how): [camera] by its camera model
+(replicate.cameras), [control] by replicate.control, [stop] by replicate.stopping,
+[faults] by replicate.faults, and a platform's own sections ([arm], [hand_eye], [vision])
+by that platform (replicate.platforms). This module reads the rest ([paper], [scene], the
+poses) and checks what spans sections, so that a file is accepted or refused before
+anything runs.
 """
 
 from __future__ import annotations
 
 import json
 import tomllib
-from collections.abc import Callable
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from replicate.cameras import CameraModel
-from replicate.control import DEPTHS, MATRICES
-from replicate.faults import Faults, parse_faults
+from replicate.cameras import CameraModel, read_camera
+from replicate.config import ExperimentError, Pose, Table
+from replicate.control import Control
+from replicate.faults import Faults
 from replicate.features import FEATURE_SETS
-from replicate.geometry import Array, pose
-from replicate.platforms.arm_config import ARM_SECTIONS, parse_arm
+from replicate.geometry import Array, inverse, transform_points
+from replicate.platforms import PLATFORMS
+from replicate.stopping import Stop
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
-PLATFORMS = ("free_camera", "arm")
-CAMERA_MODELS = ("perspective", "unified")
-
-
-class ExperimentError(ValueError):
-    """A bad experiment name or file; the message is one line naming the problem and fix."""
-
-
-_REQUIRED = object()
-
-
-class Table:
-    """One TOML table read key by key, so that unknown keys can be reported at the end."""
-
-    def __init__(self, data: Any, where: str) -> None:
-        if not isinstance(data, dict):
-            raise ExperimentError(f"{where}: expected a table, got {type(data).__name__}")
-        self.data, self.where, self.used = data, where, set()
-
-    def get(self, key: str, kind: type | tuple[type, ...], default: Any = _REQUIRED) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if default is _REQUIRED:
-                raise ExperimentError(f"{self.where}: missing key '{key}'; add it to the file")
-            return default
-        value = self.data[key]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float)):
-            name = kind.__name__ if isinstance(kind, type) else "/".join(k.__name__ for k in kind)
-            raise ExperimentError(f"{self.where}.{key}: expected {name}, got {value!r}")
-        return value
-
-    def positive(self, key: str, default: Any = _REQUIRED) -> Any:
-        """A positive number from the file; an absent optional key gives its default as it
-        is (None: no bound)."""
-        value = self.get(key, float, default)
-        if key in self.data and not value > 0:
-            raise ExperimentError(f"{self.where}.{key} must be positive, got {value}")
-        return value
-
-    def choice(self, key: str, options: tuple[str, ...], default: Any = _REQUIRED) -> str:
-        value = self.get(key, str, default)
-        if value not in options:
-            raise ExperimentError(
-                f"{self.where}.{key}: unknown value {value!r}; choose one of {', '.join(options)}"
-            )
-        return value
-
-    def vector(self, key: str, n: int, default: Any = _REQUIRED) -> Array:
-        value = self.get(key, list, default)
-        if value is None:
-            return None
-        if len(value) != n or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in value
-        ):
-            raise ExperimentError(f"{self.where}.{key}: expected a list of {n} numbers")
-        return np.array(value, dtype=float)
-
-    def table(self, key: str, default: Any = _REQUIRED) -> Table:
-        return Table(self.get(key, dict, default), f"{self.where}.{key}" if self.where else key)
-
-    def done(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            where = f"{self.where}: " if self.where else ""
-            raise ExperimentError(
-                f"{where}unknown key {unknown[0]!r}; remove it or check its spelling"
-            )
-
-
-@dataclass(frozen=True)
-class Pose:
-    """A pose as a translation (m) and a theta-u rotation (rad)."""
-
-    translation: Array
-    theta_u: Array
-
-    @property
-    def M(self) -> Array:
-        return pose(self.translation, self.theta_u)
-
-    @staticmethod
-    def read(t: Table, key: str) -> Pose:
-        sub = t.table(key)
-        p = Pose(sub.vector("translation", 3), sub.vector("theta_u", 3))
-        sub.done()
-        return p
-
-
-@dataclass(frozen=True)
-class Control:
-    gain: float  # lambda (1/s)
-    dt: float  # control period (s)
-    matrix: str  # one of MATRICES
-    depths: str  # one of DEPTHS
-    depth_scale: Array  # a_i for depths = "scaled"
-    pair: tuple[int, int]  # the point pair (i, j) of xi
-    max_v: float | None = None  # velocity saturation (m/s, per component), None: none
-    max_w: float | None = None  # (rad/s, per component)
-
-
-@dataclass(frozen=True)
-class Stop:
-    tolerance: float  # converged when |e| < tolerance
-    max_steps: int
-    divergence: float  # diverged when |e| > divergence |e0|
-    singular_cond: float  # singular when cond(Lhat) > singular_cond
-    in_image: bool  # a point leaving the image is lost
-    max_cond_Lv: float | None = None  # singular when cond(L_v) > max_cond_Lv (s_sp)
 
 
 @dataclass(frozen=True)
@@ -144,6 +38,14 @@ class Paper:
     reports: str
     claims: dict[str, list[str]] = field(default_factory=dict)
 
+    @staticmethod
+    def read(t: Table) -> Paper:
+        p = t.table("paper")
+        claims = p.get("claims", dict, {})
+        paper = Paper(p.get("section", str), p.get("figure", str), p.get("reports", str), claims)
+        p.done()
+        return paper
+
 
 @dataclass(frozen=True)
 class Experiment:
@@ -151,17 +53,17 @@ class Experiment:
 
     name: str
     title: str
-    platform: str
-    features: tuple[str, ...]
+    platform: str  # a name in replicate.platforms.PLATFORMS
+    features: tuple[str, ...]  # names in replicate.features.FEATURE_SETS
     seed: int
     paper: Paper
     camera: CameraModel
-    points: Array  # the servoed points in the target frame o, (3, 3), m
+    points: Array  # the servoed points in the target frame o, (n, 3), m
     cdMo: Pose  # the target in the desired camera frame
     cdMc: Pose  # the initial camera in the desired camera frame
     control: Control
     stop: Stop
-    platform_config: Any = None  # the platform's own sections, parsed by its schema
+    platform_config: Any = None  # the platform's own sections, read by the platform
     faults: Faults = field(default_factory=Faults)  # measurement faults ([faults])
     source: str = ""  # the file it came from
 
@@ -182,125 +84,109 @@ def _plain(x: Any) -> Any:
     return x
 
 
-# Parsers of platform-specific sections: platform name -> (section names, parser).
-PLATFORM_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[Table], Any]]] = {
-    "arm": (ARM_SECTIONS, parse_arm),
-}
-
-
-def _camera(t: Table) -> CameraModel:
-    c = t.table("camera")
-    model = c.choice("model", CAMERA_MODELS)
-    xi_m = c.get("xi_m", float) if model == "unified" else 0.0
-    if model == "unified" and xi_m <= 0:
-        raise ExperimentError("camera.xi_m must be positive for the unified model")
-    width, height = c.get("width", int), c.get("height", int)
-    if width <= 0 or height <= 0:
-        raise ExperimentError("camera.width and camera.height must be positive pixel counts")
-    cam = CameraModel(
-        c.positive("fu"), c.positive("fv"), c.get("u0", float), c.get("v0", float),
-        width, height, xi_m,
-    )  # fmt: skip
-    c.done()
-    return cam
-
-
 def _points(t: Table) -> Array:
     s = t.table("scene")
     raw = s.get("points", list)
-    if len(raw) != 3:
-        raise ExperimentError(
-            f"scene.points: the features need exactly three points, got {len(raw)}; list three"
-        )
     try:
         P = np.array(raw, dtype=float)
     except (TypeError, ValueError):
         P = np.zeros(0)
-    if P.shape != (3, 3):
-        raise ExperimentError("scene.points: expected three [x, y, z] points (m)")
+    if (
+        P.ndim != 2
+        or P.shape[1] != 3
+        or len(P) < 3
+        or any(
+            isinstance(x, bool) for row in raw for x in (row if isinstance(row, list) else [row])
+        )
+    ):
+        raise ExperimentError("scene.points: expected three or more [x, y, z] points (m)")
+    if not np.isfinite(P).all():
+        raise ExperimentError("scene.points: expected finite coordinates (m)")
     normal = np.cross(P[1] - P[0], P[2] - P[0])
     if np.linalg.norm(normal) < 1e-9 * max(1.0, np.linalg.norm(P[1] - P[0]) ** 2):
         raise ExperimentError(
-            "scene.points: the three points are aligned, which makes L_v singular "
+            "scene.points: the first three points are aligned, which makes L_v singular "
             "(Theorem 1); move one off the line"
         )
     s.done()
     return P
 
 
-def _control(t: Table) -> Control:
-    c = t.table("control")
-    depths = c.choice("depths", DEPTHS)
-    scale = c.vector("depth_scale", 3, [1.0, 1.0, 1.0])
-    if (scale <= 0).any():
-        raise ExperimentError("control.depth_scale: the factors a_i must be positive")
-    pair = c.get("pair", list, [0, 1])
-    if (
-        len(pair) != 2
-        or not all(isinstance(i, int) and 0 <= i < 3 for i in pair)
-        or pair[0] == pair[1]
+def _features(t: Table, points: Array, cdMo: Pose, pair: tuple[int, int]) -> tuple[str, ...]:
+    """The file's feature sets, each built once at the desired pose to check that it takes
+    these points (s_sp needs exactly three)."""
+    names = t.get("features", list)
+    if not names or any(not isinstance(f, str) or f not in FEATURE_SETS for f in names):
+        raise ExperimentError(
+            f"features: expected a list drawn from {', '.join(FEATURE_SETS.names())}"
+        )
+    P_cd = transform_points(cdMo.M, points)
+    p_star = P_cd / np.linalg.norm(P_cd, axis=-1, keepdims=True)
+    for name in names:
+        try:
+            FEATURE_SETS[name](p_star, pair)
+        except ValueError as exc:
+            raise ExperimentError(f"features: s_{name} does not fit this scene: {exc}") from None
+    return tuple(names)
+
+
+def _check_indices(exp: Experiment) -> None:
+    """Point indices and per-point lists of other sections against the scene's points."""
+    n = len(exp.points)
+    if max(exp.control.pair) >= n:
+        raise ExperimentError(f"control.pair: expected point indices in 0..{n - 1}")
+    if exp.control.depth_scale is not None and len(exp.control.depth_scale) != n:
+        raise ExperimentError(f"control.depth_scale: expected {n} factors, one per point")
+    if exp.faults.hide is not None and exp.faults.hide.point >= n:
+        raise ExperimentError(f"faults.hide.point: expected a point index in 0..{n - 1}")
+
+
+def _check_view(exp: Experiment) -> None:
+    """Every point in front of the desired and the initial camera, neither in the target's
+    plane: the geometry the features need, refused in one line before anything runs."""
+    for what, cMo in (
+        ("desired", exp.cdMo.M),
+        ("initial", inverse(exp.cdMc.M) @ exp.cdMo.M),
     ):
-        raise ExperimentError("control.pair: expected two different point indices in 0..2")
-    control = Control(
-        c.positive("gain"), c.positive("dt"), c.choice("matrix", MATRICES), depths, scale,
-        (pair[0], pair[1]), c.positive("max_v", None), c.positive("max_w", None),
-    )  # fmt: skip
-    c.done()
-    return control
-
-
-def _stop(t: Table) -> Stop:
-    s = t.table("stop")
-    max_steps = s.get("max_steps", int)
-    if max_steps <= 0:
-        raise ExperimentError("stop.max_steps must be a positive integer")
-    stop = Stop(
-        s.positive("tolerance"), max_steps, s.positive("divergence"),
-        s.positive("singular_cond"), s.get("in_image", bool), s.positive("max_cond_Lv", None),
-    )  # fmt: skip
-    s.done()
-    return stop
-
-
-def _paper(t: Table) -> Paper:
-    p = t.table("paper")
-    claims = p.get("claims", dict, {})
-    paper = Paper(p.get("section", str), p.get("figure", str), p.get("reports", str), claims)
-    p.done()
-    return paper
+        P_c = transform_points(cMo, exp.points)
+        behind = np.flatnonzero(~exp.camera.projectable(P_c))
+        if len(behind):
+            raise ExperimentError(
+                f"{what} pose: point(s) {', '.join(map(str, behind))} behind the camera; "
+                "choose a pose that looks at the target"
+            )
+        if np.linalg.norm(P_c, axis=-1).min() < 1e-6:
+            raise ExperimentError(f"{what} pose: the camera centre is on a point; move it")
 
 
 def parse(data: dict[str, Any], source: str = "") -> Experiment:
     """An Experiment from the contents of a TOML file."""
     t = Table(data, "")
-    platform = t.choice("platform", PLATFORMS)
-    features = t.get("features", list)
-    if not features or any(f not in FEATURE_SETS for f in features):
-        raise ExperimentError(f"features: expected a list drawn from {', '.join(FEATURE_SETS)}")
-    platform_config = None
-    if platform in PLATFORM_SECTIONS:
-        sections, parser = PLATFORM_SECTIONS[platform]
-        platform_config = parser(t)
-        t.used.update(sections)
+    platform = PLATFORMS[t.choice("platform", PLATFORMS.names())]
+    points = _points(t)
+    cdMo = Pose.read(t, "desired")
+    control = Control.read(t)
     exp = Experiment(
         name=t.get("name", str),
         title=t.get("title", str),
-        platform=platform,
-        features=tuple(features),
-        seed=t.get("seed", int, 0),
-        paper=_paper(t),
-        camera=_camera(t),
-        points=_points(t),
-        cdMo=Pose.read(t, "desired"),
+        platform=t.data["platform"],
+        features=_features(t, points, cdMo, control.pair),
+        seed=t.count("seed", 0, minimum=0),
+        paper=Paper.read(t),
+        camera=read_camera(t),
+        points=points,
+        cdMo=cdMo,
         cdMc=Pose.read(t, "initial"),
-        control=_control(t),
-        stop=_stop(t),
-        platform_config=platform_config,
-        faults=parse_faults(t),
+        control=control,
+        stop=Stop.read(t),
+        platform_config=platform.read(t),
+        faults=Faults.read(t),
         source=source,
     )
-    if exp.faults.blob is not None and platform != "arm":
+    if exp.faults.blob is not None and not platform.renders:
         raise ExperimentError("faults.blob needs rendered images: use it in a robot experiment")
+    _check_indices(exp)
+    _check_view(exp)
     t.done()
     return exp
 

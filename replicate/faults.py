@@ -23,13 +23,13 @@ import cv2
 import numpy as np
 
 from replicate.cameras import CameraModel
+from replicate.config import ExperimentError, Table
 from replicate.geometry import Array
 from replicate.platforms.base import Observation
 from replicate.sensing import LostFeature, Measurement
 
 if TYPE_CHECKING:
-    from replicate.experiments import Table
-    from replicate.servo import Sensor
+    from replicate.sensing import Sensor
 
 SUBPIXEL_BITS = 4  # cv2.circle's fixed-point shift: 1/16 px
 
@@ -66,40 +66,28 @@ class Faults:
     def any(self) -> bool:
         return self.pixel_noise_px > 0 or self.hide is not None or self.blob is not None
 
+    @staticmethod
+    def read(t: Table) -> Faults:
+        """Faults from the optional [faults] table (none when absent)."""
+        f = t.table("faults", {})
+        noise = f.get("pixel_noise_px", float, 0.0)
+        if noise < 0:
+            raise ExperimentError("faults.pixel_noise_px must be >= 0")
+        hide = blob = None
+        if "hide" in f.data:
+            h = f.table("hide")
+            hide = Hide(*_window(h), point=h.count("point", minimum=0))
+            h.done()
+        if "blob" in f.data:
+            b = f.table("blob")
+            blob = Blob(*_window(b), pixel=b.vector("pixel", 2), radius_px=b.positive("radius_px"))
+            b.done()
+        f.done()
+        return Faults(noise, hide, blob)
 
-def _window(t: Table, key: str) -> tuple[int, int]:
-    from replicate.experiments import ExperimentError
 
-    from_step, steps = t.get("from_step", int), t.get("steps", int)
-    if from_step < 0 or steps < 1:
-        raise ExperimentError(f"faults.{key}: need from_step >= 0 and steps >= 1")
-    return from_step, steps
-
-
-def parse_faults(t: Table) -> Faults:
-    """Faults from the optional [faults] table (none when absent)."""
-    from replicate.experiments import ExperimentError
-
-    f = t.table("faults", {})
-    noise = f.get("pixel_noise_px", float, 0.0)
-    if noise < 0:
-        raise ExperimentError("faults.pixel_noise_px must be >= 0")
-    hide = blob = None
-    if "hide" in f.data:
-        h = f.table("hide")
-        point = h.get("point", int)
-        if not 0 <= point < 3:
-            raise ExperimentError("faults.hide.point: expected a point index in 0..2")
-        hide = Hide(*_window(h, "hide"), point=point)
-        h.done()
-    if "blob" in f.data:
-        b = f.table("blob")
-        blob = Blob(
-            *_window(b, "blob"), pixel=b.vector("pixel", 2), radius_px=b.positive("radius_px")
-        )
-        b.done()
-    f.done()
-    return Faults(noise, hide, blob)
+def _window(t: Table) -> tuple[int, int]:
+    return t.count("from_step", minimum=0), t.count("steps")
 
 
 @dataclass

@@ -14,11 +14,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-import numpy as np
 from mcap.writer import CompressionType, Writer
-from numpy.typing import NDArray
 
-from replicate import __version__, foxglove
+from replicate import __version__
 
 NUMBER_ARRAY = {"type": "array", "items": {"type": "number"}}
 STEP = {
@@ -85,11 +83,6 @@ POINTS_SCHEMA = {
     },
     "required": ["t", "k", "pixels", "p_s"],
 }
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "/servo": SERVO_SCHEMA,
-    "/camera_pose": CAMERA_POSE_SCHEMA,
-    "/points": POINTS_SCHEMA,
-}
 
 
 @dataclass(frozen=True)
@@ -146,10 +139,9 @@ class Recorder:
         )
         self._channels: dict[str, int] = {}
 
-    def channel(self, topic: str, schema: dict[str, Any] | None = None) -> int:
+    def channel(self, topic: str, schema: dict[str, Any]) -> int:
         """The id of ``topic``, registering it with its JSON schema on first use."""
         if topic not in self._channels:
-            schema = schema if schema is not None else SCHEMAS[topic]
             schema_id = self._writer.register_schema(
                 name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
             )
@@ -158,14 +150,9 @@ class Recorder:
             )
         return self._channels[topic]
 
-    def write(self, topic: str, t: float, payload: dict[str, Any], schema: Any = None) -> None:
+    def write(self, topic: str, t: float, payload: dict[str, Any], schema: dict[str, Any]) -> None:
         """One JSON message on ``topic`` at simulated time t (s)."""
         self._add(topic, t, encode(payload), schema)
-
-    def write_image(self, topic: str, t: float, frame_id: str, image: NDArray[np.uint8]) -> None:
-        """One image as foxglove.CompressedImage (PNG: lossless, the image the detector saw)."""
-        payload = foxglove.compressed_image(t, frame_id, image)
-        self._add(topic, t, encode(payload), foxglove.COMPRESSED_IMAGE)
 
     def _add(self, topic: str, t: float, data: bytes, schema: Any) -> None:
         stamp = round(t * 1e9)

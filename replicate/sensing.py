@@ -9,6 +9,7 @@ camera is sensed from its rendered images: dots detected, tracked, then lifted.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -37,6 +38,14 @@ class Measurement:
     held: tuple[int, ...] = ()
 
 
+class Sensor(Protocol):
+    """What the loop needs of a sensor (exact projection or images plus detection)."""
+
+    camera: CameraModel
+
+    def measure(self, obs: Observation) -> Measurement: ...
+
+
 @dataclass(frozen=True)
 class ExactSensor:
     """Projection of the true points through ``camera``; with ``require_in_image`` a point
@@ -46,16 +55,22 @@ class ExactSensor:
     require_in_image: bool = False
 
     def measure(self, obs: Observation) -> Measurement:
-        P_c = obs.points_c
-        ok = self.camera.projectable(P_c)
-        if not ok.all():
-            raise LostFeature(f"point(s) {_indices(~ok)} behind the camera")
+        pixels, p_s, projectable, inside = self.project(obs.points_c)
+        if not projectable.all():
+            raise LostFeature(f"point(s) {_indices(~projectable)} behind the camera")
+        if not inside.all():
+            raise LostFeature(f"point(s) {_indices(~inside)} outside the image")
+        return Measurement(pixels, p_s)
+
+    def project(self, P_c: Array) -> tuple[Array, Array, Array, Array]:
+        """Pixels (..., n, 2), unit vectors (..., n, 3), whether each point has an image, and
+        whether its pixel counts as inside the image (always, without ``require_in_image``),
+        for points P_c (..., n, 3) in the camera frame: ``measure`` for one run, the batch
+        simulator for many."""
+        projectable = self.camera.projectable(P_c)
         pixels = self.camera.project(P_c)
-        if self.require_in_image:
-            inside = self.camera.in_image(pixels)
-            if not inside.all():
-                raise LostFeature(f"point(s) {_indices(~inside)} outside the image")
-        return Measurement(pixels, self.camera.lift(pixels))
+        inside = self.camera.in_image(pixels) if self.require_in_image else True
+        return pixels, self.camera.lift(pixels), projectable, np.asarray(inside)
 
 
 def _indices(mask: Array) -> str:

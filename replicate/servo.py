@@ -1,54 +1,38 @@
 """The one servo loop that serves every experiment:
 
     platform.observe() -> sensor.measure() (pixels, unit vectors p_s) -> features s, e
-      -> Lhat -> v_c = -lambda Lhat^-1 e -> platform.apply(v_c) -> log every step
+      -> Lhat -> v_c = -lambda Lhat^+ e -> platform.apply(v_c) -> log every step
 
-Each step is logged before the velocity is applied; the last /servo message carries the
-run's outcome in ``status``.
+Each step goes to every log channel (replicate.channels) before the velocity is applied;
+the last /servo message carries the run's status. The stopping rules are
+replicate.stopping's, the statuses replicate.status's. The controller sees the
+measurement only, and the simulator's truth in one place, said so: the true ranges
+|P_i| go to the depth model exactly when it is one that uses them (the paper's
+simulations, ``DepthModel.uses_truth``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
-from replicate import foxglove
-from replicate.cameras import CameraModel
-from replicate.control import ControlLaw, saturate
-from replicate.experiments import Control, Stop
-from replicate.geometry import Array, pose_error, theta_u
+from replicate.channels import CHANNELS, Step
+from replicate.control import Control, ControlLaw, saturate
+from replicate.geometry import Array, pose_error
 from replicate.log import Recorder
 from replicate.platforms.base import Observation, Platform
-from replicate.sensing import LostFeature, Measurement
-
-STATUSES = (
-    "converged", "max_steps", "diverged", "singular", "lost_feature", "joint_limit",
-    "interrupted",
-)  # fmt: skip
-# A run whose image error converged with the camera farther than this from the desired
-# pose has reached another global minimum (the paper's A2 and A6 with s_pp).
-OTHER_MINIMUM_M = 0.01
-# A run has reached the desired pose when it ends within 1 mm and 0.1 degree of it.
-REACHED_M = 1e-3
-REACHED_DEG = 0.1
-
-
-class Sensor(Protocol):
-    """What the loop needs of a sensor (exact projection or images plus detection)."""
-
-    camera: CameraModel
-
-    def measure(self, obs: Observation) -> Measurement: ...
+from replicate.sensing import LostFeature, Measurement, Sensor
+from replicate.status import Status, final_status
+from replicate.stopping import CODES, RUNNING, Stop, reason, stopping_rule
 
 
 @dataclass
 class RunSummary:
     """The outcome of a run and the figures the end-of-run screen shows."""
 
-    status: str
+    status: Status
     reason: str
     steps: int
     final_error: float
@@ -59,29 +43,45 @@ class RunSummary:
     max_cond_Lv: float | None
 
 
-def _pose_payload(t: float, k: int, obs: Observation) -> dict:
-    return {
-        "t": t,
-        "k": k,
-        "translation": obs.cdMc[:3, 3].tolist(),
-        "theta_u": theta_u(obs.cdMc[:3, :3]).tolist(),
-        "points": obs.points_c.tolist(),
-    }
+def true_ranges(law: ControlLaw, obs: Observation) -> Array | None:
+    """The truth the simulation hands the controller: |P_i| where the depth model uses it."""
+    return np.linalg.norm(obs.points_c, axis=-1) if law.depths.uses_truth else None
 
 
-def _outcome(
-    stop: Stop, e_norm: float, e0_norm: float, Lhat: Array, cond_Lv: float | None
-) -> tuple[str | None, str]:
-    """The stopping rule on one measured step: (status, reason), status None to go on."""
-    if not np.isfinite(e_norm) or e_norm > stop.divergence * e0_norm:
-        return "diverged", f"|e| = {e_norm:.3g} > {stop.divergence:g} |e0|"
-    if e_norm < stop.tolerance:
-        return "converged", f"|e| = {e_norm:.6g} < {stop.tolerance:g}"
-    if stop.max_cond_Lv is not None and cond_Lv is not None and cond_Lv > stop.max_cond_Lv:
-        return "singular", f"cond(L_v) = {cond_Lv:.3g} > {stop.max_cond_Lv:g}"
-    if (cond := float(np.linalg.cond(Lhat))) > stop.singular_cond:
-        return "singular", f"cond(Lhat) = {cond:.3g} > {stop.singular_cond:g}"
-    return None, ""
+@dataclass
+class _Measured:
+    """The controller's view of one measured step."""
+
+    s: Array
+    e: Array
+    e_norm: float
+    Lhat: Array
+    cond_Lv: float | None
+
+
+def _measured(law: ControlLaw, meas: Measurement, obs: Observation) -> _Measured:
+    fs = law.features
+    s = fs.value(meas.p_s)
+    e = fs.error(s)
+    Lhat = law.Lhat(meas.p_s, true_ranges(law, obs), s)
+    cond_Lv = fs.cond_Lv(Lhat)
+    return _Measured(
+        s, e, float(np.linalg.norm(e)), Lhat, None if cond_Lv is None else float(cond_Lv)
+    )
+
+
+def _rule(stop: Stop, m: _Measured, e0_norm: float) -> tuple[Status | None, str]:
+    """replicate.stopping's rule on one run: (status, reason), status None to go on."""
+    cond = float(np.linalg.cond(m.Lhat))
+    code = stopping_rule(
+        stop, m.e_norm, e0_norm,
+        None if m.cond_Lv is None else (lambda rows, bound: rows & (m.cond_Lv > bound)),
+        lambda rows, bound: rows & (cond > bound),
+    )  # fmt: skip
+    if code == RUNNING:
+        return None, ""
+    status = CODES[int(code)]
+    return status, reason(stop, status, m.e_norm, m.cond_Lv, cond)
 
 
 def servo(
@@ -92,72 +92,53 @@ def servo(
     control: Control,
     recorder: Recorder,
     on_step: Callable[[int, float], None] | None = None,
-    image_every: int = 1,
     interrupted: Callable[[], str | None] | None = None,
 ) -> RunSummary:
     """Run the control loop until ``stop`` says so, or ``interrupted()`` returns a reason;
-    every step goes to ``recorder``, and every ``image_every``-th image the platform
-    rendered (0: none) with its calibration."""
-    features = law.features
+    every step goes to every registered log channel, and every ``platform.image_every``-th
+    rendered image with its calibration (0: none)."""
+    channels = [CHANNELS[name] for name in CHANNELS]
     e0_norm: float | None = None
     max_v = max_w = 0.0
     conds: list[float] = []
-    k, e_norm, reason = 0, float("nan"), ""
+    k, e_norm, why = 0, float("nan"), ""
     obs = platform.observe()
     while True:
-        t = k * control.dt
-        status: str | None = None
-        v, saturated, meas, cond_Lv = np.zeros(6), False, None, None
+        status: Status | None = None
+        v, saturated, meas, m = np.zeros(6), False, None, None
         try:
             meas = sensor.measure(obs)
         except LostFeature as exc:
-            status, reason = "lost_feature", str(exc)
+            status, why = Status.LOST_FEATURE, str(exc)
         if meas is not None:
-            s = features.value(meas.p_s)
-            e = features.error(s)
-            e_norm = float(np.linalg.norm(e))
+            m = _measured(law, meas, obs)
+            e_norm = m.e_norm
             e0_norm = e_norm if e0_norm is None else e0_norm
-            Lhat = law.Lhat(meas.p_s, np.linalg.norm(obs.points_c, axis=-1))
-            cond_Lv = features.cond_Lv(Lhat)
-            if cond_Lv is not None:
-                conds.append(float(cond_Lv))
-            status, reason = _outcome(stop, e_norm, e0_norm, Lhat, cond_Lv)
+            if m.cond_Lv is not None:
+                conds.append(m.cond_Lv)
+            status, why = _rule(stop, m, e0_norm)
         if status is None and obs.stop is not None:
-            status, reason = obs.stop
-        if status is None and interrupted is not None and (why := interrupted()):
-            status, reason = "interrupted", why
+            status, why = Status(obs.stop[0]), obs.stop[1]
+        if status is None and interrupted is not None and (cause := interrupted()):
+            status, why = Status.INTERRUPTED, cause
         if status is None:
-            v, saturated = saturate(law.velocity(Lhat, e), control.max_v, control.max_w)
+            v, saturated = saturate(law.velocity(m.Lhat, m.e), control.max_v, control.max_w)
             if k >= stop.max_steps:
-                status, reason = "max_steps", f"{stop.max_steps} steps without converging"
+                status, why = Status.MAX_STEPS, f"{stop.max_steps} steps without converging"
                 v = np.zeros(6)
+        translation, rotation = pose_error(obs.cdMc)
+        if status is not None:
+            status = final_status(status, translation, np.degrees(rotation))
         max_v = max(max_v, float(np.linalg.norm(v[:3])))
         max_w = max(max_w, float(np.linalg.norm(v[3:])))
-        recorder.write(
-            "/servo",
-            t,
-            {
-                "t": t,
-                "k": k,
-                "s": None if meas is None else s.tolist(),
-                "s_star": features.s_star.tolist(),
-                "e": None if meas is None else e.tolist(),
-                "v": v.tolist(),
-                "cond_Lv": None if cond_Lv is None else float(cond_Lv),
-                "saturated": saturated,
-                "status": status,
-            },
-        )
-        recorder.write("/camera_pose", t, _pose_payload(t, k, obs))
-        if meas is not None:
-            points = {"t": t, "k": k, "pixels": meas.pixels.tolist(), "p_s": meas.p_s.tolist()}
-            recorder.write("/points", t, {**points, "held": list(meas.held)})
-        for topic, (schema, payload) in obs.telemetry.items():
-            recorder.write(topic, t, payload, schema)
-        if obs.image is not None and image_every and k % image_every == 0:
-            recorder.write_image("/image", t, "camera", obs.image)
-            calibration = foxglove.camera_calibration(t, "camera", sensor.camera)
-            recorder.write("/camera_calibration", t, calibration, foxglove.CAMERA_CALIBRATION)
+        every = platform.image_every
+        step = Step(
+            t=k * control.dt, k=k, obs=obs, meas=meas, features=law.features,
+            camera=sensor.camera, s=None if m is None else m.s, e=None if m is None else m.e,
+            v=v, cond_Lv=None if m is None else m.cond_Lv, saturated=saturated, status=status,
+            image=obs.image if every and k % every == 0 else None,
+        )  # fmt: skip
+        _log(recorder, channels, step)
         if on_step is not None:
             on_step(k, e_norm)
         if status is not None:
@@ -165,10 +146,9 @@ def servo(
         platform.apply(v)
         obs = platform.observe()
         k += 1
-    translation, rotation = pose_error(obs.cdMc)
     return RunSummary(
         status=status,
-        reason=reason,
+        reason=why,
         steps=k,
         final_error=e_norm,
         final_translation_m=float(translation),
@@ -179,24 +159,11 @@ def servo(
     )
 
 
-def outcome(status: str, final_translation_m: float) -> str:
-    """The run's status, naming a convergence farther than OTHER_MINIMUM_M from the desired
-    pose as one to another global minimum (the image matches, the pose does not)."""
-    if status == "converged" and final_translation_m > OTHER_MINIMUM_M:
-        return "converged to another global minimum"
-    return status
-
-
-def summary_lines(name: str, features: str, summary: RunSummary) -> list[str]:
-    """The end-of-run screen."""
-    cond = "n/a" if summary.max_cond_Lv is None else f"{summary.max_cond_Lv:.4g}"
-    return [
-        f"{name} s_{features}: {outcome(summary.status, summary.final_translation_m)}",
-        f"  reason            {summary.reason}",
-        f"  steps             {summary.steps}",
-        f"  final |e|         {summary.final_error:.3e}",
-        f"  final pose error  {summary.final_translation_m * 1e3:.4f} mm, "
-        f"{summary.final_rotation_deg:.4f} deg",
-        f"  max |v|, |w|      {summary.max_v:.4g} m/s, {summary.max_w:.4g} rad/s",
-        f"  max cond(L_v)     {cond}",
-    ]
+def _log(recorder: Recorder, channels: list, step: Step) -> None:
+    """One step on every channel that has something to say, then the platform's own."""
+    for channel in channels:
+        payload = channel.payload(step)
+        if payload is not None:
+            recorder.write(channel.topic, step.t, payload, channel.schema)
+    for topic, (schema, payload) in step.obs.telemetry.items():
+        recorder.write(topic, step.t, payload, schema)

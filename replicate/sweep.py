@@ -2,7 +2,7 @@
 
 ``replicate sweep EXPERIMENT`` keeps the experiment's scene, desired pose, camera, control
 law and stopping rules, draws N initial poses c*Mc around the desired pose, runs both
-feature sets from each (``replicate.batch``), and classifies every run (``OUTCOMES``). The
+feature sets from each (``replicate.batch``), and keeps every run's status (``OUTCOMES``). The
 poses are drawn first, from the seed alone, and cut into chunks of ``chunk`` runs, each
 simulated on its own: the table is the same whatever runs the chunks (this process, local
 worker processes or a Dask cluster) and however many workers there are.
@@ -21,16 +21,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replicate.batch import CONVERGED, DIVERGED, LOST, MAX_STEPS, SINGULAR, simulate
+from replicate.batch import simulate
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.geometry import Array, pose
-from replicate.servo import REACHED_DEG, REACHED_M
+from replicate.status import Status
 
 if TYPE_CHECKING:
     import pandas as pd
 
-OUTCOMES = ("converged", "other_minimum", "diverged", "singular", "target_lost", "max_steps")
+OUTCOMES = tuple(str(s) for s in Status if s not in (Status.JOINT_LIMIT, Status.INTERRUPTED))
+"""The statuses a free-camera run of a sweep can end with (replicate.status)."""
 DEFAULT_FOV_DEG = 180.0  # the half-space in front of the camera: the paper's unbounded image
 DEFAULT_CHUNK = 2500
 SETS = ("sp", "pp")
@@ -118,32 +119,12 @@ def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -
     """Simulate one chunk; the per-run figures the table keeps."""
     result = simulate(exp, task.features, pose(t, tu), fov_deg)
     return {
-        "status": result.status,
+        "outcome": np.array(result.statuses, dtype=str),
         "steps": result.steps,
         "final_error": result.final_error,
         "final_translation_m": result.final_translation_m,
         "final_rotation_deg": result.final_rotation_deg,
     }
-
-
-def outcomes(status: np.ndarray, translation_m: Array, rotation_deg: Array) -> np.ndarray:
-    """The outcome of each run (OUTCOMES) from its servo status and final pose error."""
-    reached = (translation_m < REACHED_M) & (rotation_deg < REACHED_DEG)
-    code = np.select(
-        [
-            (status == CONVERGED) & reached,
-            status == CONVERGED,
-            status == DIVERGED,
-            status == SINGULAR,
-            status == LOST,
-            status == MAX_STEPS,
-        ],
-        range(len(OUTCOMES)),
-        -1,
-    )
-    if (code < 0).any():
-        raise RuntimeError("a run ended without a status")
-    return np.asarray(OUTCOMES)[code]
 
 
 Runner = Callable[[list[Task]], Iterator[tuple[Task, dict[str, Array]]]]
@@ -233,8 +214,7 @@ def run_sweep(
     for features in SETS:
         chunks = [parts[features][start] for start in sorted(parts[features])]
         c = {key: np.concatenate([chunk[key] for chunk in chunks]) for key in chunks[0]}
-        outcome = outcomes(c["status"], c["final_translation_m"], c["final_rotation_deg"])
-        frame = pd.DataFrame({**poses, "outcome": outcome})
+        frame = pd.DataFrame({**poses, "outcome": c["outcome"]})
         for key in ("steps", "final_error", "final_translation_m", "final_rotation_deg"):
             frame[key] = c[key]
         frame.insert(1, "features", features)

@@ -12,7 +12,14 @@ import pandas as pd
 
 from replicate import __version__
 from replicate.errors import UsageError
-from replicate.servo import OTHER_MINIMUM_M
+from replicate.status import (
+    OTHER_MINIMUM_DEG,
+    OTHER_MINIMUM_M,
+    REACHED_DEG,
+    REACHED_M,
+    Status,
+    reached,
+)
 from replicate.sweep import OUTCOMES, SETS, Sweep
 
 METADATA_KEY = b"replicate.sweep"
@@ -70,20 +77,22 @@ def summary(df: pd.DataFrame, sweep: Sweep) -> str:
     )  # fmt: skip
     counts.index = [f"s_{f}" for f in counts.index]
     first = df[df["features"] == SETS[0]]
-    lost_at_start = int(((first["outcome"] == "target_lost") & (first["steps"] == 0)).sum())
-    near = df[(df["outcome"] == "other_minimum") & (df["final_translation_m"] <= OTHER_MINIMUM_M)]
+    lost_at_start = int(((first["outcome"] == Status.LOST_FEATURE) & (first["steps"] == 0)).sum())
+    converged = df[df["outcome"] == Status.CONVERGED]
+    near = converged[~reached(converged["final_translation_m"], converged["final_rotation_deg"])]
     lines = [
         f"{sweep.n} initial poses, rotation up to {sweep.max_angle_deg:g} deg, translation up "
         f"to {sweep.max_translation_m:g} m, seed {sweep.seed}, field of view {sweep.fov_deg:g} deg",
         f"{lost_at_start} initial poses ({100 * lost_at_start / sweep.n:.1f} %) do not see all "
-        "three points: target_lost at step 0 for both sets",
+        "three points: lost_feature at step 0 for both sets",
         "",
         counts.to_string(),
     ]
     if len(near):
         lines.append(
-            f"note: {len(near)} runs matched the image within {OTHER_MINIMUM_M * 1e3:g} mm of the "
-            "desired pose but outside 1 mm / 0.1 deg; they count as other_minimum"
+            f"note: {len(near)} converged runs ended within {OTHER_MINIMUM_M * 1e3:g} mm and "
+            f"{OTHER_MINIMUM_DEG:g} deg of the desired pose but not within "
+            f"{REACHED_M * 1e3:g} mm / {REACHED_DEG:g} deg"
         )
     for column, label in (
         ("angle_deg", "rotation angle (deg)"),

@@ -10,7 +10,9 @@ import pytest
 from scipy.spatial.transform import RigidTransform, Rotation
 
 from replicate.analysis.load import read_messages
-from replicate.batch import STATUSES, simulate
+from replicate.batch import simulate
+from replicate.status import Status
+from replicate.stopping import CODES
 from replicate.control import DEPTHS, MATRICES
 from replicate.experiments import Pose, resolve
 from replicate.geometry import exp_twist, pose, theta_u
@@ -133,10 +135,12 @@ def test_robot_experiments_are_refused():
         simulate(resolve("B1"), "sp", np.eye(4)[None])
 
 
-def test_statuses_are_servos():
-    from replicate.servo import STATUSES as SERVO
-
-    assert set(STATUSES[1:]) <= set(SERVO)
+def test_statuses_are_the_shared_ones():
+    """The batch reports replicate.status's statuses, other_minimum told apart: A2 s_pp."""
+    exp = resolve("A2")
+    result = simulate(exp, "pp", exp.cdMc.M[None])
+    assert result.statuses == [Status.OTHER_MINIMUM]
+    assert all(isinstance(CODES[c], Status) for c in result.status)
 
 
 def test_exp_twist_and_theta_u_agree_with_scipy():

@@ -46,8 +46,9 @@ BAD_FILES = {
     "unknown key": (edited("gain = 1.0", "gain = 1.0\ngian = 2.0"), "unknown key 'gian'"),
     "negative gain": (edited("gain = 1.0", "gain = -1.0"), "gain must be positive"),
     "negative dt": (edited("dt = 0.01", "dt = -0.01"), "dt must be positive"),
-    "two points": (
-        edited("[0.0, 0.5, 0.3], ", ""),
+    "two points": (edited("[0.0, 0.5, 0.3], ", ""), "three or more"),
+    "four points for s_sp": (
+        edited("[0.0, 0.5, 0.3], ", "[0.0, 0.5, 0.3], [0.1, 0.1, 0.3], "),
         "exactly three points",
     ),
     "aligned": (

@@ -45,7 +45,7 @@ def test_log_layout_and_metadata(shipped_runs):
     assert meta["experiment"]["control"]["gain"] == 1.0
     servo = read_messages(log, "/servo")
     assert [m["status"] for m in servo[:-1]] == [None] * (len(servo) - 1)
-    assert servo[-1]["status"] == summary.status == "converged"
+    assert servo[-1]["status"] == summary.status == "other_minimum"
     assert servo[-1]["cond_Lv"] is None and servo[0]["t"] == 0.0
 
 

@@ -8,10 +8,10 @@ import pandas as pd
 import pytest
 from helpers import assert_usage_error, replicate
 
-from replicate.batch import CONVERGED, DIVERGED, LOST, MAX_STEPS, SINGULAR
 from replicate.errors import UsageError
 from replicate.experiments import EXPERIMENTS_DIR, load, resolve
-from replicate.sweep import OUTCOMES, Sweep, outcomes, run_sweep, sample_poses, sweep_experiment
+from replicate.status import final_status
+from replicate.sweep import OUTCOMES, Sweep, run_sweep, sample_poses, sweep_experiment
 from replicate.sweep_report import read_parameters
 
 COLUMNS = [
@@ -43,14 +43,16 @@ def test_poses_follow_the_stated_distributions():
     assert not np.array_equal(t, sample_poses(Sweep(20000, 4, 120.0, 0.8))[0])
 
 
-def test_outcomes_from_status_and_final_pose():
-    status = np.array([CONVERGED, CONVERGED, CONVERGED, DIVERGED, SINGULAR, LOST, MAX_STEPS])
-    translation = np.array([5e-4, 0.987, 5e-4, 0.0, 0.0, 0.0, 0.0])
-    rotation = np.array([0.05, 21.4, 0.2, 0.0, 0.0, 0.0, 0.0])
-    assert list(outcomes(status, translation, rotation)) == [
-        "converged", "other_minimum", "other_minimum", "diverged", "singular", "target_lost",
-        "max_steps",
+def test_other_minimum_from_status_and_final_pose():
+    """One definition (replicate.status): converged farther than 1 cm or 1 deg from c*."""
+    status = ["converged"] * 5 + ["diverged", "singular", "lost_feature", "max_steps"]
+    translation = np.array([5e-4, 0.987, 5e-4, 0.009, 0.011, 0.5, 0.5, 0.5, 0.5])
+    rotation = np.array([0.05, 21.4, 1.2, 0.9, 0.0, 30.0, 30.0, 30.0, 30.0])
+    assert list(final_status(np.array(status, dtype=object), translation, rotation)) == [
+        "converged", "other_minimum", "other_minimum", "converged", "other_minimum",
+        "diverged", "singular", "lost_feature", "max_steps",
     ]  # fmt: skip
+    assert set(OUTCOMES) >= {"converged", "other_minimum", "lost_feature", "max_steps"}
 
 
 def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
@@ -62,7 +64,7 @@ def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
     assert set(COLUMNS) <= set(local.columns)
     assert len(local) == 48 and list(local["features"].unique()) == ["sp", "pp"]
     assert set(local["outcome"]) <= set(OUTCOMES)
-    assert {"converged", "other_minimum", "target_lost"} <= set(local["outcome"])
+    assert {"converged", "other_minimum", "lost_feature"} <= set(local["outcome"])
     pd.testing.assert_frame_equal(local, run_sweep(exp, sweep, workers=2))
     pd.testing.assert_frame_equal(local, run_sweep(exp, Sweep(24, 1, 120.0, 1.0, chunk=24), 1))
     with LocalCluster(

@@ -121,6 +121,8 @@ class OrientationXi:
 def spherical_set(p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:
     """s_sp = (d01, d02, d12, xi) with xi on the point pair (i, j) and the desired value at
     the unit vectors p_star (xi* = 0 exactly). L_ssp is lower block-triangular (eq. 18)."""
+    if len(p_star) != 3:
+        raise ValueError(f"s_sp is built on exactly three points, got {len(p_star)}")
     i, j = pair
     xi = OrientationXi(i, j, pair_frame(p_star, i, j))
     features = (Distance(0, 1), Distance(0, 2), Distance(1, 2), xi)

@@ -17,21 +17,26 @@ sits at the *true* mounting, ``fMc = fMe(q) eMc``, with fMe read from pybullet's
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from replicate import foxglove
 from replicate.bullet import connect, p
-from replicate.experiments import Experiment, ExperimentError
+from replicate.config import ExperimentError
 from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.arm_config import ArmConfig
-from replicate.platforms.base import Observation
-from replicate.rendering import Renderer, load_target
+from replicate.platforms.base import Built, Observation
+from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
 from replicate.robots import ROBOTS
 from replicate.robots.base import twist_transform
+from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement, Sensor
+from replicate.vision import DotTracker
+
+if TYPE_CHECKING:
+    from replicate.experiments import Experiment
 
 JOINTS_SCHEMA = {
     "title": "replicate.Joints",
@@ -67,6 +72,8 @@ class Arm:
         self.eMc = config.true_eMc.M
         self.eVc_hat = twist_transform(config.believed_eMc.M)
         self.model = ROBOTS[config.robot]
+        self.joint_names = self.model.joint_names
+        self.image_every = config.image_every
         q_seed = self.model.q_seed if config.q_seed is None else config.q_seed
         self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, q_seed)
         self.client = connect(config.physics_dt, gravity=True)
@@ -202,3 +209,46 @@ class Arm:
     def close(self) -> None:
         if p.isConnected(self.client):
             p.disconnect(self.client)
+
+
+def _initial_truth(exp: Experiment) -> Observation:
+    """The points seen from the initial pose, from the experiment alone."""
+    cMo = inverse(exp.cdMc.M) @ exp.cdMo.M
+    return Observation(cdMc=exp.cdMc.M, points_c=transform_points(cMo, exp.points))
+
+
+def _measured(sensor: Sensor, obs: Observation, what: str) -> Measurement:
+    try:
+        return sensor.measure(obs)
+    except LostFeature as exc:
+        raise ExperimentError(f"{what}: {exc}; choose a pose that shows every point") from None
+
+
+def build(exp: Experiment) -> Built:
+    """The arm, its image sensor, and the desired measurement from the desired image; the
+    initial and desired images are checked before the run, as one would on the real robot."""
+    try:  # the initial image must show every point
+        ExactSensor(exp.camera, require_in_image=True).measure(_initial_truth(exp))
+    except LostFeature as exc:
+        raise ExperimentError(
+            f"initial pose: {exc} of the initial image; choose a pose that sees all points"
+        ) from None
+    config: ArmConfig = exp.platform_config
+    platform = Arm(exp, renderer_for(exp.camera, config.supersampling, config.renderer))
+
+    def sensor_from(obs: Observation) -> ImageSensor:
+        expected = exp.camera.project(obs.points_c)  # the user's initial click
+        return ImageSensor(
+            exp.camera, DotTracker(expected, config.gate_px, config.max_missing_frames),
+            config.min_area_px, config.max_area_px,
+        )  # fmt: skip
+
+    try:
+        desired = platform.observe_desired()
+        desired_measurement = _measured(sensor_from(desired), desired, "desired image")
+        sensor = sensor_from(_initial_truth(exp))
+        _measured(sensor, platform.observe(), "initial image")
+    except ExperimentError:
+        platform.close()
+        raise
+    return Built(platform, sensor, desired_measurement, DISC_RADIUS)

@@ -1,7 +1,8 @@
-"""The robot experiments' own sections of an experiment file: [arm], [hand_eye], [vision].
+"""The arm platform as a component: its own sections of an experiment file ([arm],
+[hand_eye], [vision]) and the builder of its runs.
 
-Parsed here, without importing pybullet, so that every experiment file is checked the same
-way before anything runs.
+Read here, without importing pybullet, so that every experiment file is checked the same
+way before anything runs; ``ARM.build`` imports the simulation when a run starts.
 """
 
 from __future__ import annotations
@@ -9,13 +10,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from replicate.config import Pose, Table
 from replicate.geometry import Array
+from replicate.robots import ROBOTS
 
 if TYPE_CHECKING:
-    from replicate.experiments import Pose, Table
+    from replicate.experiments import Experiment
+    from replicate.platforms.base import Built
 
-ARM_SECTIONS = ("arm", "hand_eye", "vision")
 ARM_MODES = ("dynamic", "kinematic")
+RENDERERS = ("auto", "gl", "tiny")
+"""vision.renderer: OpenGL where an EGL context can be made ("auto"), or forced."""
 
 
 @dataclass(frozen=True)
@@ -29,6 +34,7 @@ class ArmConfig:
     q_seed: Array | None  # the seed (rad) of the IK of the initial pose; None: the robot's
     true_eMc: Pose  # the camera on the end effector, as mounted
     believed_eMc: Pose  # the camera on the end effector, as the controller believes
+    renderer: str  # one of RENDERERS
     supersampling: int  # render at k times the resolution, then area-average
     image_every: int  # log every n-th image on /image (0: none)
     gate_px: float  # the tracker's search radius around a point's last position
@@ -37,43 +43,50 @@ class ArmConfig:
     max_missing_frames: int = 0  # frames a point may go unseen, held at its last position
     joint_margin_deg: float = 2.0  # a joint closer than this to its limit stops the run
 
+    @staticmethod
+    def read(t: Table) -> ArmConfig:
+        """ArmConfig from the [arm], [hand_eye] and [vision] tables of an experiment file."""
+        arm = t.table("arm")
+        hand_eye = t.table("hand_eye")
+        vision = t.table("vision")
+        physics_dt = arm.positive("physics_dt")
+        robot = arm.choice("robot", ROBOTS.names(), "viper850")
+        n_joints = len(ROBOTS[robot].joint_names)
+        config = ArmConfig(
+            robot=robot,
+            fMo=Pose.read(arm, "fMo"),
+            mode=arm.choice("mode", ARM_MODES),
+            physics_dt=physics_dt,
+            q_seed=arm.vector("q_seed", n_joints, None),
+            true_eMc=Pose.read(hand_eye, "true"),
+            believed_eMc=Pose.read(hand_eye, "believed"),
+            renderer=vision.choice("renderer", RENDERERS, "auto"),
+            supersampling=vision.count("supersampling"),
+            image_every=vision.count("image_every", minimum=0),
+            gate_px=vision.positive("gate_px"),
+            min_area_px=vision.positive("min_area_px"),
+            max_area_px=vision.positive("max_area_px"),
+            max_missing_frames=vision.count("max_missing_frames", 0, minimum=0),
+            joint_margin_deg=arm.positive("joint_margin_deg", 2.0),
+        )
+        for table in (arm, hand_eye, vision):
+            table.done()
+        return config
 
-def parse_arm(t: Table) -> ArmConfig:
-    """ArmConfig from the [arm], [hand_eye] and [vision] tables of an experiment file."""
-    from replicate.experiments import ExperimentError, Pose
 
-    arm = t.table("arm")
-    hand_eye = t.table("hand_eye")
-    vision = t.table("vision")
-    physics_dt = arm.positive("physics_dt")
-    supersampling = vision.get("supersampling", int)
-    image_every = vision.get("image_every", int)
-    if supersampling < 1:
-        raise ExperimentError("vision.supersampling must be an integer >= 1")
-    if image_every < 0:
-        raise ExperimentError("vision.image_every must be >= 0 (0 logs no image)")
-    from replicate.robots import ROBOTS
+class ArmKind:
+    """``platform = "arm"``: the eye-in-hand camera on a simulated robot, sensed through
+    rendered images (replicate.platforms.arm)."""
 
-    robot = arm.choice("robot", ROBOTS.names(), "viper850")
-    n_joints = len(ROBOTS[robot].joint_names)
-    config = ArmConfig(
-        robot=robot,
-        fMo=Pose.read(arm, "fMo"),
-        mode=arm.choice("mode", ARM_MODES),
-        physics_dt=physics_dt,
-        q_seed=arm.vector("q_seed", n_joints, None),
-        true_eMc=Pose.read(hand_eye, "true"),
-        believed_eMc=Pose.read(hand_eye, "believed"),
-        supersampling=supersampling,
-        image_every=image_every,
-        gate_px=vision.positive("gate_px"),
-        min_area_px=vision.positive("min_area_px"),
-        max_area_px=vision.positive("max_area_px"),
-        max_missing_frames=vision.get("max_missing_frames", int, 0),
-        joint_margin_deg=arm.positive("joint_margin_deg", 2.0),
-    )
-    if config.max_missing_frames < 0:
-        raise ExperimentError("vision.max_missing_frames must be >= 0")
-    for table in (arm, hand_eye, vision):
-        table.done()
-    return config
+    renders = True
+
+    def read(self, t: Table) -> ArmConfig:
+        return ArmConfig.read(t)
+
+    def build(self, exp: Experiment) -> Built:
+        from replicate.platforms.arm import build
+
+        return build(exp)
+
+
+ARM = ArmKind()

@@ -3,8 +3,15 @@ vpSimulatorCamera does (``wMc <- wMc exp(v_c dt)``, SPEC 1)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from replicate.config import Table
 from replicate.geometry import Array, compose, exp_twist, inverse, transform_points
-from replicate.platforms.base import Observation
+from replicate.platforms.base import Built, Observation
+from replicate.sensing import ExactSensor
+
+if TYPE_CHECKING:
+    from replicate.experiments import Experiment
 
 
 class FreeCamera:
@@ -13,6 +20,9 @@ class FreeCamera:
     The world frame is the target frame o. ``oP`` are the servoed points in o, ``cdMo`` the
     desired camera pose and ``cdMc`` the initial one (both given in the desired frame c*).
     """
+
+    joint_names: tuple[str, ...] = ()
+    image_every = 0
 
     def __init__(self, oP: Array, cdMo: Array, cdMc: Array, dt: float) -> None:
         self.oP = oP
@@ -34,3 +44,22 @@ class FreeCamera:
 
     def close(self) -> None:
         """Nothing to release."""
+
+
+class FreeCameraKind:
+    """``platform = "free_camera"``: no sections of its own; the points are sensed by exact
+    projection through the camera model (a point outside the image is lost when
+    ``stop.in_image``)."""
+
+    renders = False
+
+    def read(self, t: Table) -> None:
+        return None
+
+    def build(self, exp: Experiment) -> Built:
+        platform = FreeCamera(exp.points, exp.cdMo.M, exp.cdMc.M, exp.control.dt)
+        sensor = ExactSensor(exp.camera, require_in_image=exp.stop.in_image)
+        return Built(platform, sensor, sensor.measure(platform.observe_desired()))
+
+
+FREE_CAMERA = FreeCameraKind()

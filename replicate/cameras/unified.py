@@ -1,4 +1,4 @@
-"""Central camera models: the unified model (SPEC 6), with the perspective camera as xi_m = 0.
+"""The unified central camera model (SPEC 6), with the perspective camera as xi_m = 0.
 
 Geyer and Daniilidis' unified model projects a point first onto the unit sphere, then
 perspectively from a centre at distance ``xi_m`` behind the sphere's centre:
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from replicate.config import Table
 from replicate.geometry import Array
 
 
@@ -100,3 +101,18 @@ class CameraModel:
             & (uv[..., 1] >= margin - 0.5)
             & (uv[..., 1] <= self.height - 0.5 - margin)
         )
+
+
+def intrinsics(c: Table, xi_m: float) -> CameraModel:
+    """The camera of a [camera] table's fu, fv, u0, v0, width, height, with ``xi_m``."""
+    width, height = c.count("width"), c.count("height")
+    return CameraModel(
+        c.positive("fu"), c.positive("fv"), c.get("u0", float), c.get("v0", float),
+        width, height, xi_m,
+    )  # fmt: skip
+
+
+def read(c: Table) -> CameraModel:
+    """``model = "unified"``: the intrinsics and the mirror parameter ``xi_m`` > 0."""
+    xi_m = c.positive("xi_m")
+    return intrinsics(c, xi_m)
