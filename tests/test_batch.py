@@ -11,13 +11,13 @@ from scipy.spatial.transform import RigidTransform, Rotation
 
 from replicate.analysis.load import read_messages
 from replicate.batch import simulate
-from replicate.status import Status
-from replicate.stopping import CODES
 from replicate.control import DEPTHS, MATRICES
 from replicate.experiments import Pose, resolve
 from replicate.geometry import exp_twist, pose, theta_u
 from replicate.linalg import cond3_bound, cond_exceeds, solve_with_cond_bound
 from replicate.runner import run
+from replicate.status import Status
+from replicate.stopping import CODES
 
 TOLERANCE = 1e-9  # per-step camera pose, m and rad
 
