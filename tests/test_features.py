@@ -104,5 +104,8 @@ def test_exact_range_from_thales_on_a_symmetric_parallel_target():
 
     P = np.array([[0.1, 0.1, 0.6], [-0.1, 0.1, 0.6], [-0.1, -0.1, 0.6]])
     assert np.isclose(thales_depth(unit(P), 0.2), 0.6, rtol=1e-12)
-    moved_P = transform_points(exp_twist(np.zeros(6), 1.0), P)
-    assert np.isclose(thales_depth(unit(moved_P), 0.2), 0.6)
+    # turned about the optical axis: each point keeps its distance from it, the depth stays
+    turned = transform_points(exp_twist(np.array([0, 0, 0, 0, 0, 0.4]), 1.0), P)
+    assert np.isclose(thales_depth(unit(turned), 0.2), 0.6, rtol=1e-12)
+    farther = transform_points(exp_twist(np.array([0, 0, 0.15, 0, 0, 0]), 1.0), P)
+    assert np.isclose(thales_depth(unit(farther), 0.2), 0.75, rtol=1e-12)

@@ -251,11 +251,15 @@ def test_fuzzed_experiment_files_give_an_experiment_error_or_an_experiment(data)
 # --- truncated and corrupted logs ---------------------------------------------------
 
 
+INTACT_MESSAGES = 3 * 301  # /servo, /camera_pose and /points for steps 0..300
+
+
 @pytest.fixture(scope="module")
 def small_log(tmp_path_factory) -> bytes:
     exp = resolve("A4")
     log = tmp_path_factory.mktemp("small") / "a4.mcap"
     run(replace(exp, stop=replace(exp.stop, max_steps=300)), "sp", log)
+    assert load_log(log).messages == INTACT_MESSAGES
     return log.read_bytes()
 
 
@@ -266,8 +270,9 @@ def test_corrupted_logs_load_or_give_a_log_error(small_log, tmp_path, data):
     """Cut anywhere, or bytes overwritten anywhere: a Log (truncated when cut) or a
     one-line LogError, never another exception."""
     raw = bytearray(small_log)
-    if data.draw(st.booleans()):
-        raw = raw[: data.draw(st.integers(0, len(raw)))]
+    cut = data.draw(st.booleans()) and (length := data.draw(st.integers(0, len(raw) - 1)))
+    if cut:
+        raw = raw[:length]
     for _ in range(data.draw(st.integers(0, 4))):
         if raw:
             raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
@@ -278,7 +283,8 @@ def test_corrupted_logs_load_or_give_a_log_error(small_log, tmp_path, data):
     except LogError as exc:
         assert "\n" not in str(exc)
     else:
-        assert loaded.messages >= 0
+        assert loaded.messages <= INTACT_MESSAGES
+        assert loaded.truncated or not cut  # a cut log says so
 
 
 @pytest.mark.parametrize("cut", [0.0, 0.3, 0.7, 0.999])

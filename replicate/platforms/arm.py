@@ -27,7 +27,6 @@ from replicate.bullet import connect, p
 from replicate.config import ExperimentError
 from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
-from replicate.platforms.arm_config import ArmConfig
 from replicate.platforms.base import Built, Observation
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
 from replicate.robots import ROBOTS
@@ -37,6 +36,7 @@ from replicate.vision import DotTracker
 
 if TYPE_CHECKING:
     from replicate.experiments import Experiment
+    from replicate.platforms.arm_config import ArmConfig
 
 JOINTS_SCHEMA = {
     "title": "replicate.Joints",
