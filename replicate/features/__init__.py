@@ -2,7 +2,9 @@
 module with a factory ``(p_star, pair) -> FeatureSet``, registered here with one line.
 
 - ``sp``: the paper's s_sp = (d01, d02, d12, xi) (eq. 18);
-- ``pp``: the classical perspective coordinates s_pp (eq. 21).
+- ``pp``: the classical perspective coordinates s_pp (eq. 21);
+- ``us``: the unit vectors p_is themselves, 9 features controlled through the
+  pseudo-inverse of their 9x6 matrix.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ point pair (i, j) of a set that uses one (s_sp's xi)."""
 FEATURE_SETS: Registry[FeatureSetFactory] = Registry("feature set")
 FEATURE_SETS.add("sp", "replicate.features.spherical:spherical_set")
 FEATURE_SETS.add("pp", "replicate.features.perspective:perspective_set")
+FEATURE_SETS.add("us", "replicate.features.unit_sphere:unit_sphere_set")
 
 
 def make_feature_set(name: str, p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:
