@@ -12,13 +12,23 @@ import importlib
 import os
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
 from replicate import __version__
 from replicate.errors import UsageError
-from replicate.experiments import ExperimentError, available, load, resolve
+from replicate.experiments import (
+    Experiment,
+    ExperimentError,
+    available,
+    load,
+    resolve,
+    robots_shipped,
+)
 from replicate.features import FEATURE_SETS
+from replicate.platforms import PLATFORMS
+from replicate.platforms.arm_config import RENDERERS
 from replicate.runner import run
 from replicate.screen import summary_lines
 
@@ -27,11 +37,19 @@ COMMAND_MODULES: tuple[str, ...] = ("replicate.analysis.cli", "replicate.sweep_c
 
 
 def cmd_list(_: argparse.Namespace) -> int:
-    experiments = [load(path) for path in available()]
-    width = max(len(exp.paper.figure) for exp in experiments)
-    for exp in experiments:
-        sets = ",".join(exp.features)
-        print(f"{exp.name:4s} {exp.platform:12s} {sets:6s} {exp.paper.figure:{width}s} {exp.title}")
+    experiments = [load(path) for robot in robots_shipped() for path in available(robot)]
+    rows = [
+        (
+            exp.name,
+            exp.platform_config.robot if exp.platform_config is not None else exp.platform,
+            ",".join(exp.features),
+            exp.paper.figure,
+        )
+        for exp in experiments
+    ]
+    widths = [max(len(row[i]) for row in rows) for i in range(4)]
+    for row, exp in zip(rows, experiments, strict=True):
+        print(" ".join(f"{cell:{w}s}" for cell, w in zip(row, widths, strict=True)), exp.title)
     return 0
 
 
@@ -86,8 +104,17 @@ class Interrupts:
             signal.signal(s, handler)
 
 
+def with_renderer(exp: Experiment, renderer: str | None) -> Experiment:
+    """``exp`` with its images drawn by ``renderer`` (--renderer), if given."""
+    if renderer is None:
+        return exp
+    if not PLATFORMS[exp.platform].renders:
+        raise UsageError(f"--renderer: {exp.name} renders no images (a {exp.platform} run)")
+    return replace(exp, platform_config=replace(exp.platform_config, renderer=renderer))
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    exp = resolve(args.experiment)
+    exp = with_renderer(resolve(args.experiment, args.robot), args.renderer)
     sets = (args.features,) if args.features else exp.features
     paths = [log_path(args.out, exp.name, features, len(sets) > 1) for features in sets]
     for path in paths:
@@ -119,9 +146,21 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="one line per shipped experiment").set_defaults(func=cmd_list)
     p = sub.add_parser("run", help="run an experiment and log it to MCAP")
     p.add_argument("experiment", help="A1..A7, 1..5 (robot runs B1..B5), or a .toml file")
-    p.add_argument("--features", choices=FEATURE_SETS, help="run one feature set only")
+    p.add_argument(
+        "--features", choices=FEATURE_SETS.names(), help="run one feature set only (any "
+        "registered set, whether or not the experiment file lists it)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, help="log file (default logs/<experiment>-<features>.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--robot", help="run the robot experiment shipped for this robot (panda; default the "
+        "Viper 850's in experiments/)",
+    )  # fmt: skip
+    p.add_argument(
+        "--renderer", choices=RENDERERS,
+        help="draw the images with OpenGL (gl), pybullet's TinyRenderer (tiny), or OpenGL "
+        "where it can (auto, the default of the experiment files)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_run)
     for module in COMMAND_MODULES:
         importlib.import_module(module).register(sub)

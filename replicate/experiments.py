@@ -29,6 +29,8 @@ from replicate.platforms import PLATFORMS
 from replicate.stopping import Stop
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+DEFAULT_ROBOT = "viper850"
+"""The robot of the experiments at the top of experiments/ (the paper's: a 6-DOF arm)."""
 
 
 @dataclass(frozen=True)
@@ -207,23 +209,43 @@ def load(path: Path) -> Experiment:
         raise ExperimentError(f"{path.name}: {exc}") from None
 
 
-def available() -> list[Path]:
-    """The experiment files shipped in experiments/, simulations (A) before robot runs (B)."""
-    return sorted(EXPERIMENTS_DIR.glob("*.toml"))
+def available(robot: str | None = None) -> list[Path]:
+    """The experiment files shipped in experiments/, simulations (A) before robot runs (B);
+    with ``robot``, the robot runs on that robot (experiments/<robot>/, the Viper 850's at
+    the top)."""
+    folder = EXPERIMENTS_DIR if robot in (None, DEFAULT_ROBOT) else EXPERIMENTS_DIR / robot
+    return sorted(folder.glob("*.toml"))
 
 
-def resolve(name: str) -> Experiment:
-    """An experiment by name (A2), robot number (3 for B3) or path to a TOML file."""
+def robots_shipped() -> list[str]:
+    """The robots that have the robot experiments shipped for them."""
+    return [DEFAULT_ROBOT, *sorted(p.name for p in EXPERIMENTS_DIR.iterdir() if p.is_dir())]
+
+
+def resolve(name: str, robot: str | None = None) -> Experiment:
+    """An experiment by name (A2), robot number (3 for B3) or path to a TOML file; with
+    ``robot``, the robot experiment shipped for that robot (``--robot panda``)."""
     path = Path(name)
     if path.suffix == ".toml" or path.exists():
+        if robot is not None:
+            raise ExperimentError(
+                f"--robot takes a shipped robot experiment (1..5), not a file; set arm.robot "
+                f"in {path.name} instead"
+            )
         return load(path)
+    if robot is not None and robot not in robots_shipped():
+        raise ExperimentError(
+            f"--robot: no experiments shipped for {robot!r}; choose one of "
+            f"{', '.join(robots_shipped())}"
+        )
     key = f"B{name}" if name.isdigit() else name.upper()
-    for candidate in available():
+    for candidate in available(robot):
         if candidate.stem.upper() == key:
             return load(candidate)
-    names = ", ".join(p.stem for p in available())
-    robots = [p.stem[1:] for p in available() if p.stem.startswith("B")]
+    names = ", ".join(p.stem for p in available(robot))
+    robots = [p.stem[1:] for p in available(robot) if p.stem.startswith("B")]
     numbers = f" ({robots[0]}..{robots[-1]} for the robot runs)" if robots else ""
+    on = f" on {robot}" if robot is not None else ""
     raise ExperimentError(
-        f"unknown experiment {name!r}; choose one of {names}{numbers} or a .toml file"
+        f"unknown experiment {name!r}{on}; choose one of {names}{numbers} or a .toml file"
     )

@@ -5,7 +5,7 @@ import re
 import pytest
 from helpers import assert_usage_error, replicate
 
-from replicate.experiments import EXPERIMENTS_DIR
+from replicate.experiments import EXPERIMENTS_DIR, load
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
 
@@ -13,9 +13,11 @@ A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
 def test_list_prints_one_line_per_experiment():
     result = replicate("list")
     assert result.returncode == 0
-    names = [line.split()[0] for line in result.stdout.splitlines()]
-    assert names == sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml"))
-    assert {"A1", "A7"} <= set(names)
+    rows = [line.split()[:2] for line in result.stdout.splitlines()]
+    shipped = sorted(EXPERIMENTS_DIR.glob("*.toml")) + sorted(EXPERIMENTS_DIR.glob("*/*.toml"))
+    assert [name for name, _ in rows] == [load(p).name for p in shipped]
+    assert {"A1", "A7"} <= {name for name, _ in rows}
+    assert {where for _, where in rows} == {"free_camera", "viper850", "panda"}
 
 
 def test_run_writes_the_default_log_and_prints_the_summary(tmp_path):
