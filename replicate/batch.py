@@ -137,7 +137,7 @@ def simulate(
             if k == 0:
                 e0 = e_norm
             truth = ranges if law.depths.uses_truth else None
-            Lhat = np.broadcast_to(law.Lhat(p_s, truth, s), (*e.shape, e.shape[-1]))
+            Lhat = np.broadcast_to(law.Lhat(p_s, truth, s), (*e.shape, 6))
             v, cond_bound = law.velocity_and_cond_bound(Lhat, e)
             seen = visible.all(axis=-1)
             L_v = Lhat[..., block, block] if block is not None else None

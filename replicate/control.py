@@ -1,4 +1,6 @@
-"""The control law v_c = -lambda Lhat^-1 (s - s*) (paper eq. 19) and the choices of Lhat.
+"""The control law v_c = -lambda Lhat^+ (s - s*) (paper eq. 19; Lhat^+ = Lhat^-1 for the
+paper's six features, the Moore-Penrose pseudo-inverse for a set of another size) and the
+choices of Lhat.
 
 ``Lhat`` is built from the current or the desired measurement and from range estimates
 |Phat_i| (SPEC 5):
@@ -101,7 +103,7 @@ class DepthModel:
 
 @dataclass(frozen=True)
 class ControlLaw:
-    """v_c = -gain Lhat^-1 e with Lhat chosen by ``matrix`` (one of MATRICES)."""
+    """v_c = -gain Lhat^+ e with Lhat chosen by ``matrix`` (one of MATRICES)."""
 
     features: FeatureSet
     gain: float
@@ -130,8 +132,11 @@ class ControlLaw:
         return -self.gain * (np.linalg.pinv(Lhat) @ e[..., None])[..., 0]
 
     def velocity_and_cond_bound(self, Lhat: Array, e: Array) -> tuple[Array, Array]:
-        """v_c as ``velocity`` (to round-off) for a batch (..., 6, 6), and an upper bound
-        of cond(Lhat) (see ``solve_with_cond_bound``); rows with det Lhat = 0 get NaN."""
+        """v_c as ``velocity`` (to round-off) for a batch (..., m, 6), and an upper bound
+        of cond(Lhat): for m = 6 the cheap one of ``solve_with_cond_bound`` (rows with
+        det Lhat = 0 get NaN), otherwise the condition number itself (an SVD)."""
+        if Lhat.shape[-2] != Lhat.shape[-1]:
+            return self.velocity(Lhat, e), np.linalg.cond(Lhat)
         x, bound = solve_with_cond_bound(Lhat, e)
         return -self.gain * x, bound
 

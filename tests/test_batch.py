@@ -59,6 +59,11 @@ def test_a1_follows_the_one_run_loop_step_by_step(tmp_path, features):
     assert_same_run(resolve("A1"), features, tmp_path)
 
 
+def test_a5_with_nine_features_follows_the_one_run_loop(tmp_path):
+    """A set of another size (s_us, 9 features: the pseudo-inverse law) batches too."""
+    assert_same_run(resolve("A5"), "us", tmp_path)
+
+
 @pytest.mark.parametrize("features", ["sp", "pp"])
 @pytest.mark.parametrize("matrix", MATRICES)
 @pytest.mark.parametrize("depths", DEPTHS)
