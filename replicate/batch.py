@@ -33,6 +33,7 @@ from replicate.geometry import (
     transform_points,
 )
 from replicate.linalg import cond3_bound, cond_exceeds
+from replicate.platforms import PLATFORMS
 from replicate.runner import build
 from replicate.status import Status, final_status
 from replicate.stopping import CODES, RUNNING, Exceeds, code, stopping_rule
@@ -99,7 +100,7 @@ def simulate(
     lost, as one outside the image is. ``on_step(k, runs, cdMc)`` sees, at each step k, the
     indices of the runs still going and their poses c*Mc, before their velocities apply.
     """
-    if exp.platform != "free_camera":
+    if PLATFORMS[exp.platform].renders:
         raise ValueError(f"{exp.name}: batched runs simulate the free-flying camera only")
     if exp.faults.any:
         raise ValueError(f"{exp.name}: batched runs do not inject measurement faults")

@@ -25,6 +25,7 @@ from replicate.batch import simulate
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.geometry import Array, pose
+from replicate.platforms import PLATFORMS
 from replicate.status import Status
 
 if TYPE_CHECKING:
@@ -83,7 +84,7 @@ def _unit(a: Array) -> Array:
 def sweep_experiment(exp: Experiment, sweep: Sweep) -> Experiment:
     """``exp`` with the sweep's singularity bounds; refused unless it is a free-camera
     experiment without measurement faults."""
-    if exp.platform != "free_camera":
+    if PLATFORMS[exp.platform].renders:
         raise UsageError(
             f"{exp.name} is a robot experiment; sweeps simulate the free-flying camera: "
             "choose A1..A7 or a free_camera .toml"
