@@ -8,5 +8,6 @@ from replicate.robots.base import Robot
 
 ROBOTS: Registry[Robot] = Registry("robot")
 ROBOTS.add("viper850", "replicate.robots.viper850:VIPER850")
+ROBOTS.add("panda", "replicate.robots.panda:PANDA")
 
 __all__ = ["ROBOTS", "Robot"]

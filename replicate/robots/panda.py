@@ -1,0 +1,262 @@
+"""The Franka Emika Panda: seven revolute joints, so one degree of redundancy for a 6-DOF task.
+
+Kinematics from Franka's published Denavit-Hartenberg table (Franka Control Interface
+documentation, "Robot and interface specifications"), in the modified (Craig) convention:
+frame i is frame i-1 moved by
+
+    T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(q_i) Tz(d_i),
+
+with the table's row i giving ``(a_{i-1}, d_i, alpha_{i-1})``, and the flange F, the
+end-effector frame e here, ``Tz(0.107)`` from frame 7: ``fMe(q) = T1 ... T7 Tz(0.107)``.
+Joint i turns about z of frame i. The URDF is the one in pybullet's data package
+(``pybullet_data/franka_panda/panda.urdf``, referenced where it is installed: its meshes come
+with it), whose link frames ``panda_link1 .. panda_link7`` are DH frames 1..7 and
+``panda_link8`` the flange, with the URDF joint angles equal to ``q``. Its hand
+(``panda_hand``, turned -45 degrees about the flange axis) and two fingers are fixed to the
+flange; the fingers are not joints of q.
+
+The joint limits are Franka's documented ones (they are the URDF's ``safety_controller``
+soft limits; the URDF's ``limit`` tags, which pybullet enforces, are wider).
+
+Redundancy is resolved twice: the inverse kinematics keeps the self-motion of its seed (each
+damped least-squares step is the smallest joint motion that reduces the pose residual), and
+the velocity resolution adds a motion in the null space of the Jacobian that draws the
+joints towards the middle of their ranges (``joint_velocities``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+from numpy.typing import ArrayLike
+
+from replicate.geometry import Array, theta_u
+from replicate.robots.base import eJe, yoshikawa
+
+# Franka's DH table, rows (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) for joints 1..7; theta_i = q_i.
+DH: Array = np.array(
+    [
+        [0.0, 0.333, 0.0],
+        [0.0, 0.0, -np.pi / 2],
+        [0.0, 0.316, np.pi / 2],
+        [0.0825, 0.0, np.pi / 2],
+        [-0.0825, 0.384, -np.pi / 2],
+        [0.0, 0.0, np.pi / 2],
+        [0.088, 0.0, np.pi / 2],
+    ]
+)
+D_FLANGE = 0.107  # m, frame 7 to the flange F = e along z
+JOINT_LIMITS: Array = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
+URDF_PATH = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+JOINT_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
+EE_LINK = 7  # pybullet's link after the fixed joint panda_joint8: panda_link8, the flange
+
+# sqrt(det(J J^T)) (m^3) below which a configuration counts as near-singular. Over uniform
+# draws inside JOINT_LIMITS the median is 0.03 m^3 and 1.8 % fall below 1e-3 m^3; along the
+# five robot experiments it stays above 0.065 m^3.
+MANIPULABILITY_MIN = 1e-3
+
+# The velocity resolution (joint_velocities). Damping: the smallest singular value of eJe
+# below which it is damped, and the damping at a singularity (Chiaverini 1997).
+SIGMA_DAMPED = 0.05
+DAMPING_MAX = 0.05
+# Gain (rad^2/s) of the gradient of Liegeois' joint-range criterion.
+NULL_SPACE_GAIN = 10.0
+
+
+def _modified_dh(a: float, d: float, alpha: float, theta: float) -> Array:
+    """``Rx(alpha) Tx(a) Rz(theta) Tz(d)`` (modified DH, Craig), shape (4, 4)."""
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    return np.array(
+        [
+            [ct, -st, 0.0, a],
+            [st * ca, ct * ca, -sa, -d * sa],
+            [st * sa, ct * sa, ca, d * ca],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def _frames(q: ArrayLike) -> Array:
+    """The poses ``fM1 .. fM7, fMe``: the frames holding joint axes 1..7, then e; (8, 4, 4)."""
+    q = np.asarray(q, dtype=float)
+    fMi = [np.eye(4)]
+    for (a, d, alpha), q_i in zip(DH, q, strict=True):
+        fMi.append(fMi[-1] @ _modified_dh(a, d, alpha, q_i))
+    fMi.append(fMi[-1] @ _modified_dh(0.0, D_FLANGE, 0.0, 0.0))
+    return np.array(fMi[1:])
+
+
+def fMe(q: ArrayLike) -> Array:
+    """Forward kinematics ``fMe(q) = T1 ... T7 Tz(0.107)`` (modified DH, Franka's table)."""
+    return _frames(q)[-1]
+
+
+def fJe(q: ArrayLike) -> Array:
+    """The 6 x 7 Jacobian with ``(v, w) = fJe(q) dq/dt`` in the base frame f.
+
+    Column i, from the axis ``z_i`` and origin ``p_i`` of DH frame i in f (modified DH: joint
+    i turns about z of its own frame) and e's origin ``p_e``: ``[z_i x (p_e - p_i); z_i]``.
+    """
+    fMi = _frames(q)
+    z, p = fMi[:-1, :3, 2], fMi[:-1, :3, 3]
+    return np.vstack([np.cross(z, fMi[-1, :3, 3] - p).T, z.T])
+
+
+def manipulability(q: ArrayLike) -> float:
+    """Yoshikawa's measure ``sqrt(det(fJe fJe^T))`` (m^3) of the 6 x 7 Jacobian (T. Yoshikawa,
+    "Manipulability of robotic mechanisms", IJRR 4(2), 1985): the product of its singular
+    values, 0 at a singularity."""
+    return yoshikawa(fJe(q))
+
+
+def _pose_residual(fMe_target: Array, fMe_q: Array) -> Array:
+    """``(p* - p, thetau(R* R^T))`` in f: the twist, to first order, that moves fMe_q to target."""
+    return np.concatenate(
+        [fMe_target[:3, 3] - fMe_q[:3, 3], theta_u(fMe_target[:3, :3] @ fMe_q[:3, :3].T)]
+    )
+
+
+def inverse_kinematics(
+    fMe_target: ArrayLike, q_seed: ArrayLike, tol: float = 1e-9, max_iter: int = 300
+) -> Array:
+    """Joint angles q, inside JOINT_LIMITS, with ``fMe(q) = fMe_target``, near ``q_seed``.
+
+    Damped least squares (Levenberg-Marquardt, after Sugihara, T-RO 2011) from ``q_seed``:
+    ``q <- clip(q + J^T (J J^T + lambda^2 I)^-1 e)``, ``J = fJe(q)`` (6 x 7), ``e`` the residual
+    ``(p* - p, thetau(R* R^T))`` in f, ``lambda^2 = |e|^2 + 1e-9``. Each step is the
+    minimum-norm joint motion for its residual, so the self-motion (the redundant degree of
+    freedom) stays that of the seed. Stops once the position error is below ``tol`` m and the
+    rotation error below ``tol`` rad. Raises ValueError when it does not converge (pose out of
+    reach), or converges at a joint limit or at a near-singular configuration (manipulability
+    below MANIPULABILITY_MIN).
+    """
+    fMe_target = np.asarray(fMe_target, dtype=float)
+    lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
+    q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
+    converged, e = False, np.zeros(6)
+    for _ in range(max_iter):
+        e = _pose_residual(fMe_target, fMe(q))
+        converged = np.linalg.norm(e[:3]) < tol and np.linalg.norm(e[3:]) < tol
+        if converged:
+            break
+        J = fJe(q)
+        damping = e @ e + 1e-9
+        q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e), lower, upper)
+    at_limit = (np.flatnonzero((q - lower < 1e-6) | (upper - q < 1e-6)) + 1).tolist()
+    if not converged:
+        raise ValueError(
+            f"inverse_kinematics: no convergence in {max_iter} iterations (residual "
+            f"{np.linalg.norm(e[:3]):.3g} m, {np.linalg.norm(e[3:]):.3g} rad"
+            + (f", stuck at the limit of joint(s) {at_limit}" if at_limit else "")
+            + "): the pose is out of reach or beyond the joint limits; try another q_seed "
+            "or a pose closer to the arm's workspace centre"
+        )
+    if at_limit:
+        raise ValueError(
+            f"inverse_kinematics: pose reached only at the limit of joint(s) {at_limit}; "
+            "try another q_seed or a pose inside the joint limits"
+        )
+    if manipulability(q) < MANIPULABILITY_MIN:
+        raise ValueError(
+            f"inverse_kinematics: solution near a singularity (manipulability "
+            f"{manipulability(q):.2g} m^3 < {MANIPULABILITY_MIN}); try a pose away from it"
+        )
+    return q
+
+
+def joint_range_gradient(q: ArrayLike) -> Array:
+    """The gradient of Liegeois' joint-range criterion (A. Liegeois, "Automatic supervisory
+    control of the configuration and behavior of multibody mechanisms", IEEE SMC 7(12), 1977;
+    Siciliano et al., "Robotics", 2009, eq. 3.57)
+
+        w(q) = -1/(2n) sum_i ((q_i - qbar_i) / (q_max,i - q_min,i))^2,
+
+    largest (0) with every joint in the middle ``qbar`` of its range:
+    ``dw/dq_i = -(q_i - qbar_i) / (n (q_max,i - q_min,i)^2)``."""
+    q = np.asarray(q, dtype=float)
+    lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
+    return -(q - (lower + upper) / 2) / (len(q) * (upper - lower) ** 2)
+
+
+def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
+    """dq/dt for the end-effector twist ``v_e`` (in e): a damped pseudo-inverse of
+    ``J = eJe(q)`` plus Liegeois' gradient projected on J's null space,
+
+        dq/dt = J# v_e + N k0 grad w(q),    J# = sum_i s_i / (s_i^2 + mu^2) v_i u_i^T,
+        N = v_7 v_7^T,
+
+    from the SVD ``J = sum_i s_i u_i v_i^T`` (s_1 >= ... >= s_6), ``v_7`` the right singular
+    vector J maps to 0 (J has six rows), so that ``J N = 0``: the null-space term moves the
+    elbow, never e. Damping (Chiaverini, "Singularity-robust task-priority redundancy
+    resolution", IEEE T-RA 13(3), 1997): ``mu^2 = DAMPING_MAX^2 (1 - (s_6 / SIGMA_DAMPED)^2)``
+    when the smallest singular value s_6 is below SIGMA_DAMPED, else 0, so that ``J J# = I``
+    (the twist exactly as commanded) away from singularities. With DAMPING_MAX =
+    SIGMA_DAMPED = epsilon, ``s_6^2 + mu^2 = epsilon^2`` whenever damped, so that every gain
+    ``s_i / (s_i^2 + mu^2)`` is at most ``1 / epsilon``: ``|J# v_e| <= |v_e| / epsilon``
+    everywhere (undamped: ``|v_e| / s_6``, unbounded), ``|v_e| / (2 epsilon)`` at a singularity.
+
+    The numbers. epsilon = 0.05, half the smallest s_6 met along the five robot experiments
+    (0.107, B2), so that they run undamped, with the twist as commanded; the joint rates are
+    then at most 20 times the twist anywhere. NULL_SPACE_GAIN k0 = 10 rad^2/s: with
+    n = 7, a joint at a limit is drawn back at ``k0 / (2 n (q_max - q_min))`` before
+    projection, 0.12 rad/s (joint 1) to 0.24 rad/s (joint 4, the narrowest range), a tenth of
+    the joint speed limits (2.175 rad/s for joints 1-4), and a joint alone would return with
+    the time constant ``n (q_max - q_min)^2 / k0``, 6 s (joint 4) to 24 s (joint 1): slower
+    than the servo's 1 s, so that the elbow drifts while the camera converges, and where no
+    joint nears a limit (the experiments stay 56 deg or more inside every range) the term
+    changes the runs little."""
+    U, s, Vt = np.linalg.svd(eJe(PANDA, q))
+    damping = DAMPING_MAX**2 * max(0.0, 1.0 - (s[-1] / SIGMA_DAMPED) ** 2)
+    dq_task = Vt[:6].T @ (s / (s**2 + damping) * (U.T @ np.asarray(v_e, dtype=float)))
+    null = Vt[6]
+    return dq_task + null * (null @ (NULL_SPACE_GAIN * joint_range_gradient(q)))
+
+
+@dataclass(frozen=True)
+class Panda:
+    """The Panda as a ``replicate.robots.base.Robot``: seven joints; the flange is e."""
+
+    name: str = "panda"
+    urdf_path: Path = URDF_PATH
+    joint_names: tuple[str, ...] = JOINT_NAMES
+    joint_indices: tuple[int, ...] = tuple(range(7))
+    ee_link: int = EE_LINK
+    joint_limits: Array = field(default_factory=lambda: JOINT_LIMITS)
+    # Franka's "ready" configuration: flange pointing down, elbow up, in front of the base.
+    q_seed: Array = field(
+        default_factory=lambda: np.array(
+            [0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4]
+        )
+    )
+
+    def fMe(self, q: ArrayLike) -> Array:
+        return fMe(q)
+
+    def fJe(self, q: ArrayLike) -> Array:
+        return fJe(q)
+
+    def inverse_kinematics(self, fMe_target: ArrayLike, q_seed: ArrayLike) -> Array:
+        return inverse_kinematics(fMe_target, q_seed)
+
+    def joint_velocities(self, q: ArrayLike, v_e: ArrayLike) -> Array:
+        return joint_velocities(q, v_e)
+
+    def manipulability(self, q: ArrayLike) -> float:
+        return manipulability(q)
+
+
+PANDA = Panda()
