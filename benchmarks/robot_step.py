@@ -1,12 +1,13 @@
 """Wall time per control step of the robot experiments, split into render, detection,
-control, physics and logging, for the perspective and the fish-eye camera.
+control, physics and logging, for the perspective and the fish-eye camera, with each
+renderer side by side (OpenGL, TinyRenderer), and the loop's rate.
 
 The real servo loop runs; its parts are timed through thin wrappers around the renderer,
 the sensor, the control law, the platform's apply and the recorder. Figures are per
 step of the loop; its first step reuses the image the start-up check rendered, so the
 render column is (steps - 1) / steps of a render.
 
-    python benchmarks/robot_step.py [--steps 100] [EXPERIMENT ...]
+    python benchmarks/robot_step.py [--steps 100] [--renderers gl,tiny] [EXPERIMENT ...]
 """
 
 from __future__ import annotations
@@ -25,8 +26,11 @@ import numpy as np
 
 from replicate.experiments import resolve
 from replicate.log import Recorder
-from replicate.runner import build, image_every
+from replicate.rendering import RENDERERS
+from replicate.runner import build
 from replicate.servo import servo
+
+PARTS = ("render", "detection", "control", "physics", "logging")
 
 Timings = dict[str, list[float]]
 
@@ -42,9 +46,15 @@ def timed(timings: Timings, part: str, fn: Callable[..., Any]) -> Callable[..., 
     return wrapper
 
 
-def measure(name: str, steps: int) -> tuple[Timings, float, int]:
+def measure(name: str, steps: int, renderer: str) -> tuple[Timings, float, int]:
+    """The timings of each part, the loop's wall time and its step count, over ``steps``
+    steps of experiment ``name`` rendered by ``renderer``."""
     exp = resolve(name)
-    exp = replace(exp, stop=replace(exp.stop, max_steps=steps))
+    exp = replace(
+        exp,
+        stop=replace(exp.stop, max_steps=steps),
+        platform_config=replace(exp.platform_config, renderer=renderer),
+    )
     features = exp.features[0]
     setup = build(exp, features)
     timings: Timings = defaultdict(list)
@@ -60,12 +70,8 @@ def measure(name: str, steps: int) -> tuple[Timings, float, int]:
         Recorder(Path(tmp) / "b.mcap", exp.to_json(), setup.description(3)) as rec,
     ):
         rec.write = timed(timings, "logging", rec.write)
-        rec.write_image = timed(timings, "logging", rec.write_image)
         start = time.perf_counter()
-        summary = servo(
-            setup.platform, setup.sensor, law, exp.stop, exp.control, rec, None,
-            image_every(exp),
-        )  # fmt: skip
+        summary = servo(setup.platform, setup.sensor, law, exp.stop, exp.control, rec)
         total = time.perf_counter() - start
     setup.platform.close()
     return timings, total, summary.steps + 1
@@ -75,22 +81,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiments", nargs="*", default=["B4", "B5"])
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--renderers", default="gl,tiny", help="comma-separated: gl, tiny, auto")
     args = parser.parse_args()
+    renderers = args.renderers.split(",")
+    if not set(renderers) <= set(RENDERERS):
+        parser.error(f"--renderers: each one of {', '.join(RENDERERS)}")
     print(f"machine: {platform.processor() or platform.machine()}, {platform.python_version()}")
-    print(f"{'experiment':10s} {'camera':12s} " + " ".join(
-        f"{p:>10s}" for p in ("render", "detection", "control", "physics", "logging", "total")
-    ) + "   (ms per step)")  # fmt: skip
+    print(
+        f"{'experiment':10s} {'camera':12s} {'renderer':8s} "
+        + " ".join(f"{p:>9s}" for p in (*PARTS, "total"))
+        + f" {'loop Hz':>8s}   (ms per step)"
+    )
     for name in args.experiments:
-        timings, total, steps = measure(name, args.steps)
         camera = resolve(name).camera.kind
-        parts = [
-            1e3 * float(np.sum(timings[p])) / steps
-            for p in ("render", "detection", "control", "physics", "logging")
-        ]
-        print(
-            f"{name:10s} {camera:12s} "
-            + " ".join(f"{x:10.2f}" for x in [*parts, 1e3 * total / steps])
-        )
+        for renderer in renderers:
+            timings, total, steps = measure(name, args.steps, renderer)
+            parts = [1e3 * float(np.sum(timings[p])) / steps for p in PARTS]
+            ms = 1e3 * total / steps
+            print(
+                f"{name:10s} {camera:12s} {renderer:8s} "
+                + " ".join(f"{x:9.2f}" for x in [*parts, ms])
+                + f" {1e3 / ms:8.1f}"
+            )
 
 
 if __name__ == "__main__":

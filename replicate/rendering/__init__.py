@@ -8,6 +8,8 @@ the plate (the centres of cylinders 0.2 mm thick floating 0.1 mm above it).
 
 from __future__ import annotations
 
+import sys
+from functools import cache
 from pathlib import Path
 from typing import Protocol
 
@@ -41,11 +43,50 @@ class Renderer(Protocol):
     def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]: ...
 
 
-def renderer_for(camera: CameraModel, supersampling: int = 2) -> Renderer:
-    """The renderer of a camera: perspective when ``xi_m = 0``, else the cube-map fish-eye."""
+RENDERERS = ("auto", "gl", "tiny")
+"""The renderers by name: OpenGL through EGL (``gl``), pybullet's TinyRenderer (``tiny``), or
+OpenGL when an EGL context can be created and TinyRenderer otherwise (``auto``; setting the
+environment variable REPLICATE_NO_GL to a non-empty value makes it choose TinyRenderer)."""
+
+
+def renderer_for(camera: CameraModel, supersampling: int = 2, kind: str = "auto") -> Renderer:
+    """The renderer of a camera: perspective when ``xi_m = 0``, else the cube-map fish-eye
+    (its faces drawn by the same renderer), drawn by the renderer ``kind`` (``RENDERERS``).
+    ``auto`` without OpenGL says why on stderr, in one line, once per process."""
+    if kind not in RENDERERS:
+        raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, not {kind!r}")
+    if kind == "auto":
+        kind = "tiny" if _no_gl() else "gl"
+    if kind == "gl":
+        from replicate.rendering.gl import GLRenderer, gl_faces
+
+        if camera.xi_m == 0:
+            return GLRenderer(camera, supersampling)
+        return FisheyeRenderer(camera, supersampling, face_renderer=gl_faces)
     if camera.xi_m == 0:
         return PerspectiveRenderer(camera, supersampling)
     return FisheyeRenderer(camera, supersampling)
+
+
+def _no_gl() -> bool:
+    """Whether OpenGL is out of reach (``gl.unavailable``), said on stderr once per reason."""
+    from replicate.rendering.gl import unavailable
+
+    reason = unavailable()
+    if reason is not None:
+        _notice(reason)
+    return reason is not None
+
+
+@cache
+def _notice(reason: str) -> None:
+    from replicate.rendering.gl import EGL_PACKAGES
+
+    print(
+        f"replicate: rendering with TinyRenderer (slower): {reason}; OpenGL needs EGL "
+        f"(Debian: apt install {' '.join(EGL_PACKAGES)})",
+        file=sys.stderr,
+    )
 
 
 def load_target(client: int, wMo: ArrayLike | None = None) -> int:
@@ -63,6 +104,7 @@ def load_target(client: int, wMo: ArrayLike | None = None) -> int:
 __all__ = [
     "DISC_CENTRES_O",
     "DISC_RADIUS",
+    "RENDERERS",
     "TARGET_URDF",
     "FisheyeRenderer",
     "PerspectiveRenderer",

@@ -12,6 +12,17 @@ in one atlas, and one ``cv2.remap`` (bilinear) per frame samples the atlas. The 
 focal length ``f_F`` is ``face_scale`` over the finest angle between neighbouring fish-eye
 pixels, so that the faces are at least as fine as the fish-eye everywhere.
 
+Only the faces that see something are rendered, and only over the part that does: each
+frame every visual shape of the scene (``replicate.rendering.scene``) is bounded by the 8
+corners of its box in its visual frame; a shape is outside a face when all its corners are
+outside one plane of the face's frustum (its four sides, its near and far planes), and
+otherwise covers the rectangle that bounds its corners' pixels (the projection of a convex
+body in front of the camera is inside that of its bounding box), or the whole face when its
+box crosses the near plane. Each face renders the rectangle that bounds what it sees; the
+rest of the atlas is empty space, ``BACKGROUND``. The faces are drawn by any perspective
+renderer with a ``window`` argument (``face_renderer``: TinyRenderer's by default, or the
+OpenGL renderer).
+
 Supersampling: the remap fills a k times finer fish-eye image (the camera of
 ``supersampled(camera, k)``, exact for any model whose pixels are affine in ``(x, y)``),
 whose k x k blocks are then averaged (cv2.INTER_AREA), as for the perspective renders.
@@ -19,13 +30,22 @@ whose k x k blocks are then averaged (cv2.INTER_AREA), as for the perspective re
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Protocol
+
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from replicate.cameras import CameraModel
-from replicate.geometry import Array, rotation
-from replicate.rendering.perspective import PerspectiveRenderer, supersampled
+from replicate.geometry import Array, inverse, rotation
+from replicate.rendering.perspective import (
+    BACKGROUND,
+    PerspectiveRenderer,
+    Window,
+    supersampled,
+)
+from replicate.rendering.scene import scene_of
 
 FACE_ROTATIONS_C: dict[str, Array] = {
     "front": np.eye(3),
@@ -39,6 +59,32 @@ FACE_ROTATIONS_C: dict[str, Array] = {
 BORDER = 2
 """Pixels kept around each face's bounding box, for the bilinear interpolation."""
 
+MARGIN = 2
+"""Pixels added around the rectangle a shape covers on a face, and around the part of the
+fish-eye image that reads it."""
+
+OUTLINE_POINTS = 33
+"""Points on each side of a face's window projected to bound the fish-eye pixels it serves."""
+
+
+class FaceRenderer(Protocol):
+    """A perspective renderer of a part of its image (PerspectiveRenderer, GLRenderer)."""
+
+    camera: CameraModel
+
+    def render(
+        self, client: int, wMc: ArrayLike, window: Window | None = None
+    ) -> NDArray[np.uint8]: ...
+
+
+FaceFactory = Callable[[CameraModel, float, float], FaceRenderer]
+"""A face renderer from its camera and its near and far planes (m)."""
+
+
+def tiny_faces(camera: CameraModel, near: float, far: float) -> FaceRenderer:
+    """TinyRenderer's faces, not supersampled (the fish-eye image is)."""
+    return PerspectiveRenderer(camera, 1, near, far)
+
 
 def finest_angle(rays: Array) -> float:
     """The smallest angle (rad) between the rays (H, W, 3) of adjacent pixels (NaN: none)."""
@@ -47,12 +93,36 @@ def finest_angle(rays: Array) -> float:
     return float(np.arccos(min(np.nanmax(dot_u), np.nanmax(dot_v), 1.0)))
 
 
+def seen_window(camera: CameraModel, corners: Array, near: float, far: float) -> Window | None:
+    """The rectangle of ``camera``'s image that bounds the boxes whose corners (n, 8, 3) are
+    given in its frame (module docstring); None when it sees none of them."""
+    X, Y, Z = corners[..., 0], corners[..., 1], corners[..., 2]
+    inside = [  # >= 0 inside each plane of the frustum of pixels [-1/2, W - 1/2] x [-1/2, H - 1/2]
+        camera.fu * X + (camera.u0 + 0.5) * Z,
+        (camera.width - 0.5 - camera.u0) * Z - camera.fu * X,
+        camera.fv * Y + (camera.v0 + 0.5) * Z,
+        (camera.height - 0.5 - camera.v0) * Z - camera.fv * Y,
+        Z - near,
+        far - Z,
+    ]
+    seen = ~np.any([np.all(d < 0, axis=-1) for d in inside], axis=0)
+    if not seen.any():
+        return None
+    if np.any(Z[seen] <= near):
+        return (0, 0, camera.width, camera.height)
+    uv = camera.project(corners[seen]).reshape(-1, 2)
+    lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - MARGIN, 0).astype(int)
+    hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + MARGIN + 1, [camera.width, camera.height])
+    hi = hi.astype(int)
+    return (int(lo[0]), int(lo[1]), int(hi[0] - lo[0]), int(hi[1] - lo[1]))
+
+
 class FisheyeRenderer:
     """Grayscale images of a pybullet scene through a unified-model camera (module docstring).
 
     ``supersampling`` is the factor k of the fish-eye image (module docstring); ``face_scale``
-    the faces' resolution over the fine fish-eye's finest. Pixels outside the model's
-    domain are black."""
+    the faces' resolution over the fine fish-eye's finest; ``face_renderer`` makes the
+    renderer of each face. Pixels outside the model's domain are black."""
 
     def __init__(
         self,
@@ -61,11 +131,13 @@ class FisheyeRenderer:
         face_scale: float = 1.0,
         near: float = 0.05,
         far: float = 5.0,
+        face_renderer: FaceFactory = tiny_faces,
     ) -> None:
         if supersampling < 1:
             raise ValueError("FisheyeRenderer: supersampling must be a positive integer")
         self.camera = camera
         self.supersampling = supersampling
+        self.near, self.far = near, far
         fine = supersampled(camera, supersampling)
         u, v = np.meshgrid(np.arange(fine.width), np.arange(fine.height))
         uv = np.stack([u, v], axis=-1).astype(float)
@@ -78,7 +150,7 @@ class FisheyeRenderer:
         face_of = np.argmax(np.nan_to_num(rays) @ axes_c.T, axis=-1)
         self.map_u = np.full(uv.shape[:2], -1.0, dtype=np.float32)
         self.map_v = np.full(uv.shape[:2], -1.0, dtype=np.float32)
-        self._faces: list[tuple[Array, PerspectiveRenderer, int]] = []
+        self._faces: list[tuple[Array, FaceRenderer, int]] = []
         offset = 0
         for index, cRf in enumerate(FACE_ROTATIONS_C.values()):
             serves = valid & (face_of == index)
@@ -96,31 +168,97 @@ class FisheyeRenderer:
             self.map_v[serves] = uv_f[:, 1] - lo[1]
             cMf = np.eye(4)
             cMf[:3, :3] = cRf
-            self._faces.append((cMf, PerspectiveRenderer(face_camera, 1, near, far), offset))
+            self._faces.append((cMf, face_renderer(face_camera, near, far), offset))
             offset += face_camera.width
-        self._atlas_shape = (max(r.camera.height for _, r, _ in self._faces), offset)
+        height = max(r.camera.height for _, r, _ in self._faces)
+        self._fine = fine
+        self._atlas = np.full((height, offset), BACKGROUND, dtype=np.uint8)
+        self._drawn: list[Window] = []  # the atlas's parts the last frame drew
+        self._empty = self._remap(self.map_u, self.map_v)  # the image of empty space
 
     @property
     def face_cameras(self) -> list[CameraModel]:
         """The perspective cameras of the face renders, cropped to the pixels they serve."""
         return [renderer.camera for _, renderer, _ in self._faces]
 
+    def windows(self, client: int, wMc: ArrayLike) -> list[Window | None]:
+        """The part of each face that sees a shape of the scene from ``wMc`` (None: nothing)."""
+        scene = scene_of(client)
+        wMv = scene.poses(client)
+        corners_w = np.einsum("nij,nkj->nki", wMv[:, :3, :3], scene.corners) + wMv[:, None, :3, 3]
+        cMw = inverse(wMc)
+        windows = []
+        for cMf, renderer, _ in self._faces:
+            fMw = inverse(cMf) @ cMw
+            corners_f = corners_w @ fMw[:3, :3].T + fMw[:3, 3]
+            windows.append(seen_window(renderer.camera, corners_f, self.near, self.far))
+        return windows
+
     def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
         """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame)."""
         wMc = np.asarray(wMc, dtype=float)
-        atlas = np.zeros(self._atlas_shape, dtype=np.uint8)
-        for cMf, renderer, offset in self._faces:
-            face = renderer.render(client, wMc @ cMf)
-            atlas[: face.shape[0], offset : offset + face.shape[1]] = face
-        image = cv2.remap(
-            atlas,
-            self.map_u,
-            self.map_v,
-            interpolation=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=0,
-        )
+        atlas = self._atlas
+        for x, y, w, h in self._drawn:  # empty again what the last frame drew
+            atlas[y : y + h, x : x + w] = BACKGROUND
+        self._drawn, regions = [], []
+        for (cMf, renderer, offset), window in zip(
+            self._faces, self.windows(client, wMc), strict=True
+        ):
+            if window is None:
+                continue
+            x, y, w, h = window
+            atlas[y : y + h, offset + x : offset + x + w] = renderer.render(
+                client, wMc @ cMf, window
+            )
+            self._drawn.append((offset + x, y, w, h))
+            regions.append(self._reading(cMf[:3, :3], renderer.camera, window))
+        image = self._empty.copy()
+        for x0, y0, x1, y1 in regions:
+            image[y0:y1, x0:x1] = self._remap(self.map_u[y0:y1, x0:x1], self.map_v[y0:y1, x0:x1])
         if self.supersampling == 1:
             return image
         size = (self.camera.width, self.camera.height)
         return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+    def _remap(self, map_u: Array, map_v: Array) -> NDArray[np.uint8]:
+        """The atlas sampled (bilinearly) at the pixels ``(map_u, map_v)``; black outside."""
+        return cv2.remap(
+            self._atlas,
+            map_u,
+            map_v,
+            interpolation=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
+
+    def _reading(self, cRf: Array, face: CameraModel, window: Window) -> tuple[int, ...]:
+        """The box (x0, y0, x1, y1) of the fine fish-eye pixels that read ``window`` of a
+        face: it bounds the image through the fish-eye of the window's outline, grown by the
+        pixel the bilinear interpolation reads beyond it and ``MARGIN``."""
+        x, y, w, h = window
+        t = np.linspace(0.0, 1.0, OUTLINE_POINTS)
+        u = np.concatenate(
+            [
+                x - 1 + (w + 1) * t,
+                np.full_like(t, x + w),
+                x + w - (w + 1) * t,
+                np.full_like(t, x - 1),
+            ]
+        )
+        v = np.concatenate(
+            [
+                np.full_like(t, y - 1),
+                y - 1 + (h + 1) * t,
+                np.full_like(t, y + h),
+                y + h - (h + 1) * t,
+            ]
+        )
+        P_f = np.stack([(u - face.u0) / face.fu, (v - face.v0) / face.fv, np.ones_like(u)], axis=-1)
+        P_c = P_f @ cRf.T
+        fine = self._fine
+        if not np.all(fine.projectable(P_c)):
+            return (0, 0, fine.width, fine.height)
+        uv = fine.project(P_c)
+        lo = np.clip(np.floor(uv.min(axis=0)) - MARGIN, 0, [fine.width, fine.height])
+        hi = np.clip(np.ceil(uv.max(axis=0)) + MARGIN + 1, 0, [fine.width, fine.height])
+        return (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))

@@ -41,6 +41,11 @@ TINY_RENDERER_OFFSET = (-0.5, 0.5)
 LIGHT_DIRECTION = (0.3, 0.2, 1.0)
 """Fixed direction towards the light, world frame: the plate's shade does not vary over it."""
 LIGHT_AMBIENT, LIGHT_DIFFUSE, LIGHT_SPECULAR = 0.8, 0.2, 0.0
+BACKGROUND = 255
+"""The grey of empty space (TinyRenderer's, measured; the OpenGL renderer's)."""
+
+Window = tuple[int, int, int, int]
+"""A part of an image: the pixel (x, y) of its top-left corner, its width and its height."""
 
 
 def view_matrix(wMc: ArrayLike) -> list[float]:
@@ -83,6 +88,12 @@ def supersampled(camera: CameraModel, k: int) -> CameraModel:
     )
 
 
+def cropped(camera: CameraModel, window: Window) -> CameraModel:
+    """The camera whose image is ``window`` of ``camera``'s: ``u0 - x``, ``v0 - y``, w x h."""
+    x, y, w, h = window
+    return replace(camera, u0=camera.u0 - x, v0=camera.v0 - y, width=w, height=h)
+
+
 class PerspectiveRenderer:
     """Grayscale images of a pybullet scene through a pinhole camera, with TinyRenderer (CPU),
     no shadows and a fixed light, supersampled ``k`` times per axis."""
@@ -98,17 +109,21 @@ class PerspectiveRenderer:
             raise ValueError("PerspectiveRenderer: need 0 < near < far")
         self.camera = camera
         self.supersampling = supersampling
-        self._fine = supersampled(camera, supersampling)
-        self._projection = projection_matrix(self._fine, near, far, TINY_RENDERER_OFFSET)
+        self.near, self.far = near, far
 
-    def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
-        """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame)."""
-        fine = self._fine
+    def render(
+        self, client: int, wMc: ArrayLike, window: Window | None = None
+    ) -> NDArray[np.uint8]:
+        """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame);
+        with ``window``, only that part of it."""
+        camera = self.camera if window is None else cropped(self.camera, window)
+        fine = supersampled(camera, self.supersampling)
+        projection = projection_matrix(fine, self.near, self.far, TINY_RENDERER_OFFSET)
         _, _, rgba, _, _ = p.getCameraImage(
             fine.width,
             fine.height,
             viewMatrix=view_matrix(wMc),
-            projectionMatrix=self._projection,
+            projectionMatrix=projection,
             shadow=0,
             lightDirection=LIGHT_DIRECTION,
             lightAmbientCoeff=LIGHT_AMBIENT,
@@ -122,5 +137,5 @@ class PerspectiveRenderer:
         gray = cv2.cvtColor(rgba, cv2.COLOR_RGBA2GRAY)
         if self.supersampling == 1:
             return gray
-        size = (self.camera.width, self.camera.height)
+        size = (camera.width, camera.height)
         return cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
