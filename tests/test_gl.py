@@ -226,10 +226,11 @@ def test_fisheye_renders_only_the_faces_that_see_something(client, gl_fisheye):
     oMc = pose([0.02, -0.03, 0.6], [np.pi, 0.1, 0.2])
     windows = gl_fisheye.windows(client, wMo @ oMc)
     front = gl_fisheye.face_cameras[0]
-    assert windows[1:] == [None] * 4
-    assert windows[0][2] * windows[0][3] < 0.3 * front.width * front.height
+    assert windows[1:] == [[]] * 4
+    ((_, _, w, h),) = windows[0]
+    assert w * h < 0.3 * front.width * front.height
     culled = gl_fisheye.render(client, wMo @ oMc).astype(int)
-    whole = [(0, 0, c.width, c.height) for c in gl_fisheye.face_cameras]
+    whole = [[(0, 0, c.width, c.height)] for c in gl_fisheye.face_cameras]
     gl_fisheye.windows = lambda *_: whole
     try:
         uncut = gl_fisheye.render(client, wMo @ oMc).astype(int)

@@ -12,16 +12,12 @@ in one atlas, and one ``cv2.remap`` (bilinear) per frame samples the atlas. The 
 focal length ``f_F`` is ``face_scale`` over the finest angle between neighbouring fish-eye
 pixels, so that the faces are at least as fine as the fish-eye everywhere.
 
-Only the faces that see something are rendered, and only over the part that does: each
-frame every visual shape of the scene (``replicate.rendering.scene``) is bounded by the 8
-corners of its box in its visual frame; a shape is outside a face when all its corners are
-outside one plane of the face's frustum (its four sides, its near and far planes), and
-otherwise covers the rectangle that bounds its corners' pixels (the projection of a convex
-body in front of the camera is inside that of its bounding box), or the whole face when its
-box crosses the near plane. Each face renders the rectangle that bounds what it sees; the
-rest of the atlas is empty space, ``BACKGROUND``. The faces are drawn by any perspective
-renderer with a ``window`` argument (``face_renderer``: TinyRenderer's by default, or the
-OpenGL renderer).
+Only the faces that see something are rendered, and only over the part that does
+(``seen_windows`` of ``replicate.rendering.perspective``: the rectangles that bound the
+boxes of the scene's shapes in the face's frustum); the rest of the atlas is empty space,
+``BACKGROUND``, and the remap runs only over the fish-eye pixels that read a rendered part
+(the box that bounds the fish-eye image of its outline). The faces are drawn by either
+perspective renderer (``face_renderer``: TinyRenderer's by default, or the OpenGL one).
 
 Supersampling: the remap fills a k times finer fish-eye image (the camera of
 ``supersampled(camera, k)``, exact for any model whose pixels are affine in ``(x, y)``),
@@ -31,18 +27,20 @@ whose k x k blocks are then averaged (cv2.INTER_AREA), as for the perspective re
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from replicate.cameras import CameraModel
-from replicate.geometry import Array, inverse, rotation
+from replicate.geometry import Array, inverse, rotation, transform_points
 from replicate.rendering.perspective import (
     BACKGROUND,
     PerspectiveRenderer,
     Window,
+    WindowRenderer,
+    merged_boxes,
+    seen_windows,
     supersampled,
 )
 from replicate.rendering.scene import scene_of
@@ -60,28 +58,17 @@ BORDER = 2
 """Pixels kept around each face's bounding box, for the bilinear interpolation."""
 
 MARGIN = 2
-"""Pixels added around the rectangle a shape covers on a face, and around the part of the
-fish-eye image that reads it."""
+"""Pixels added around the part of the fish-eye image that reads a face's window."""
 
 OUTLINE_POINTS = 33
 """Points on each side of a face's window projected to bound the fish-eye pixels it serves."""
 
 
-class FaceRenderer(Protocol):
-    """A perspective renderer of a part of its image (PerspectiveRenderer, GLRenderer)."""
-
-    camera: CameraModel
-
-    def render(
-        self, client: int, wMc: ArrayLike, window: Window | None = None
-    ) -> NDArray[np.uint8]: ...
-
-
-FaceFactory = Callable[[CameraModel, float, float], FaceRenderer]
+FaceFactory = Callable[[CameraModel, float, float], WindowRenderer]
 """A face renderer from its camera and its near and far planes (m)."""
 
 
-def tiny_faces(camera: CameraModel, near: float, far: float) -> FaceRenderer:
+def tiny_faces(camera: CameraModel, near: float, far: float) -> WindowRenderer:
     """TinyRenderer's faces, not supersampled (the fish-eye image is)."""
     return PerspectiveRenderer(camera, 1, near, far)
 
@@ -91,30 +78,6 @@ def finest_angle(rays: Array) -> float:
     dot_u = np.einsum("ijk,ijk->ij", rays[:, 1:], rays[:, :-1])
     dot_v = np.einsum("ijk,ijk->ij", rays[1:], rays[:-1])
     return float(np.arccos(min(np.nanmax(dot_u), np.nanmax(dot_v), 1.0)))
-
-
-def seen_window(camera: CameraModel, corners: Array, near: float, far: float) -> Window | None:
-    """The rectangle of ``camera``'s image that bounds the boxes whose corners (n, 8, 3) are
-    given in its frame (module docstring); None when it sees none of them."""
-    X, Y, Z = corners[..., 0], corners[..., 1], corners[..., 2]
-    inside = [  # >= 0 inside each plane of the frustum of pixels [-1/2, W - 1/2] x [-1/2, H - 1/2]
-        camera.fu * X + (camera.u0 + 0.5) * Z,
-        (camera.width - 0.5 - camera.u0) * Z - camera.fu * X,
-        camera.fv * Y + (camera.v0 + 0.5) * Z,
-        (camera.height - 0.5 - camera.v0) * Z - camera.fv * Y,
-        Z - near,
-        far - Z,
-    ]
-    seen = ~np.any([np.all(d < 0, axis=-1) for d in inside], axis=0)
-    if not seen.any():
-        return None
-    if np.any(Z[seen] <= near):
-        return (0, 0, camera.width, camera.height)
-    uv = camera.project(corners[seen]).reshape(-1, 2)
-    lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - MARGIN, 0).astype(int)
-    hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + MARGIN + 1, [camera.width, camera.height])
-    hi = hi.astype(int)
-    return (int(lo[0]), int(lo[1]), int(hi[0] - lo[0]), int(hi[1] - lo[1]))
 
 
 class FisheyeRenderer:
@@ -150,7 +113,7 @@ class FisheyeRenderer:
         face_of = np.argmax(np.nan_to_num(rays) @ axes_c.T, axis=-1)
         self.map_u = np.full(uv.shape[:2], -1.0, dtype=np.float32)
         self.map_v = np.full(uv.shape[:2], -1.0, dtype=np.float32)
-        self._faces: list[tuple[Array, FaceRenderer, int]] = []
+        self._faces: list[tuple[Array, WindowRenderer, int]] = []
         offset = 0
         for index, cRf in enumerate(FACE_ROTATIONS_C.values()):
             serves = valid & (face_of == index)
@@ -181,17 +144,14 @@ class FisheyeRenderer:
         """The perspective cameras of the face renders, cropped to the pixels they serve."""
         return [renderer.camera for _, renderer, _ in self._faces]
 
-    def windows(self, client: int, wMc: ArrayLike) -> list[Window | None]:
-        """The part of each face that sees a shape of the scene from ``wMc`` (None: nothing)."""
-        scene = scene_of(client)
-        wMv = scene.poses(client)
-        corners_w = np.einsum("nij,nkj->nki", wMv[:, :3, :3], scene.corners) + wMv[:, None, :3, 3]
+    def windows(self, client: int, wMc: ArrayLike) -> list[list[Window]]:
+        """The parts of each face that see the scene's shapes from ``wMc`` (``seen_windows``)."""
+        corners_w = scene_of(client).corners_w(client)
         cMw = inverse(wMc)
         windows = []
         for cMf, renderer, _ in self._faces:
-            fMw = inverse(cMf) @ cMw
-            corners_f = corners_w @ fMw[:3, :3].T + fMw[:3, 3]
-            windows.append(seen_window(renderer.camera, corners_f, self.near, self.far))
+            corners_f = transform_points(inverse(cMf) @ cMw, corners_w)
+            windows.append(seen_windows(renderer.camera, corners_f, self.near, self.far))
         return windows
 
     def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
@@ -201,19 +161,17 @@ class FisheyeRenderer:
         for x, y, w, h in self._drawn:  # empty again what the last frame drew
             atlas[y : y + h, x : x + w] = BACKGROUND
         self._drawn, regions = [], []
-        for (cMf, renderer, offset), window in zip(
+        for (cMf, renderer, offset), windows in zip(
             self._faces, self.windows(client, wMc), strict=True
         ):
-            if window is None:
-                continue
-            x, y, w, h = window
-            atlas[y : y + h, offset + x : offset + x + w] = renderer.render(
-                client, wMc @ cMf, window
-            )
-            self._drawn.append((offset + x, y, w, h))
-            regions.append(self._reading(cMf[:3, :3], renderer.camera, window))
+            for window in windows:
+                x, y, w, h = window
+                face = renderer.render(client, wMc @ cMf, window)
+                atlas[y : y + h, offset + x : offset + x + w] = face
+                self._drawn.append((offset + x, y, w, h))
+                regions.append(self._reading(cMf[:3, :3], renderer.camera, window))
         image = self._empty.copy()
-        for x0, y0, x1, y1 in regions:
+        for x0, y0, x1, y1 in merged_boxes(regions):
             image[y0:y1, x0:x1] = self._remap(self.map_u[y0:y1, x0:x1], self.map_v[y0:y1, x0:x1])
         if self.supersampling == 1:
             return image

@@ -15,7 +15,9 @@ Lighting, as TinyRenderer's (``PerspectiveRenderer``): a fixed light towards
 ``LIGHT_DIRECTION`` (world frame), each colour channel ``floor(255 c (a + d max(n . l, 0)))``
 with ``a = LIGHT_AMBIENT``, ``d = LIGHT_DIFFUSE``, ``c`` the shape's colour and ``n`` its
 normal turned towards the viewer (two-sided), then grey ``0.299 R + 0.587 G + 0.114 B``.
-Empty space is white.
+Empty space is white. Only the part of the image that sees a shape is drawn
+(``seen_windows`` of ``replicate.rendering.perspective``); a window of the image is drawn as
+the image of the camera cropped to it (``cropped``).
 
 Anti-aliasing: ``samples``-fold multisampling (MSAA; llvmpipe offers up to 4) at a k times
 finer pixel grid (``supersampled``), then one resolve pass that averages, for each output
@@ -46,6 +48,7 @@ from replicate.rendering.perspective import (
     Window,
     cropped,
     projection_matrix,
+    seen_part,
     supersampled,
     view_matrix,
 )
@@ -57,6 +60,9 @@ libGL (glvnd; libegl1 brings Mesa's EGL vendor, libegl-mesa0) and the llvmpipe d
 
 MAX_SAMPLES = 4
 """The most MSAA samples asked for: llvmpipe's limit."""
+
+Y_FLIP = np.diag([1.0, -1.0, 1.0, 1.0])
+"""Negates y_ndc: image row j is window row j counted from the bottom (module docstring)."""
 
 _DRAW_VERTEX = """
 #version 330
@@ -216,21 +222,17 @@ class GLRenderer:
     ) -> NDArray[np.uint8]:
         """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame);
         with ``window`` (x, y, width, height), only that part of it."""
-        x, y, w, h = window or (0, 0, self.camera.width, self.camera.height)
-        k = self.supersampling
-        fine = supersampled(cropped(self.camera, (x, y, w, h)), k)
-        P = (
-            np.diag([1.0, -1.0, 1.0, 1.0])
-            @ np.reshape(projection_matrix(fine, self.near, self.far), (4, 4)).T
-        )
+        if window is None:
+            return seen_part(self, client, wMc)
+        _, _, w, h = window
+        k, camera = self.supersampling, self.camera
+        fine = supersampled(cropped(camera, window), k)
+        P = Y_FLIP @ np.reshape(projection_matrix(fine, self.near, self.far), (4, 4)).T
         V = np.reshape(view_matrix(wMc), (4, 4)).T
-        ctx = self.ctx
-        with ctx:
+        size = (camera.width, camera.height)
+        with self.ctx:
             fbo, colour, resolved = _framebuffers(
-                ctx,
-                (k * self.camera.width, k * self.camera.height),
-                self.samples,
-                (self.camera.width, self.camera.height),
+                self.ctx, (k * size[0], k * size[1]), self.samples, size
             )
             self._draw(client, fbo, P @ V, (k * w, k * h))
             return self._resolve(colour, resolved, (w, h))

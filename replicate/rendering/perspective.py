@@ -18,11 +18,22 @@ OpenGL's centres: with the matrix above the image of a point lands at (u + 1/2, 
 Supersampling renders at k times the size with the intrinsics of the finer pixel grid,
 ``f_k = k f``, ``u0_k = k (u0 + 1/2) - 1/2`` (each coarse pixel is a block of k x k fine
 ones), then averages the blocks (cv2.INTER_AREA).
+
+Only what the camera sees is rendered: every visual shape of the scene
+(``replicate.rendering.scene``) is bounded by the 8 corners of its box in its visual frame;
+a shape is out of sight when all its corners are outside one plane of the frustum (its four
+sides, its near and far planes), and otherwise covers the rectangle that bounds its
+corners' pixels (the image of a convex body in front of the camera lies inside that of its
+bounding box), or the whole image when its box crosses the near plane. The renderers draw
+the rectangles that bound what they see (``seen_windows``: the shapes' rectangles, those
+that overlap merged), each a window of the image; the rest of the image is empty space,
+``BACKGROUND``.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -30,7 +41,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from replicate.bullet import p
 from replicate.cameras import CameraModel
-from replicate.geometry import inverse
+from replicate.geometry import Array, inverse, transform_points
+from replicate.rendering.scene import scene_of
 
 GL_FROM_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
 """OpenGL's camera frame (y up, z backward) from the camera frame of SPEC 1."""
@@ -46,6 +58,22 @@ BACKGROUND = 255
 
 Window = tuple[int, int, int, int]
 """A part of an image: the pixel (x, y) of its top-left corner, its width and its height."""
+
+SEEN_MARGIN = 1
+"""Pixels added around the rectangle that bounds the shapes a camera sees."""
+
+
+class WindowRenderer(Protocol):
+    """A perspective renderer of its whole image or a window of it (PerspectiveRenderer,
+    GLRenderer), between its planes ``near`` and ``far`` (m)."""
+
+    camera: CameraModel
+    near: float
+    far: float
+
+    def render(
+        self, client: int, wMc: ArrayLike, window: Window | None = None
+    ) -> NDArray[np.uint8]: ...
 
 
 def view_matrix(wMc: ArrayLike) -> list[float]:
@@ -94,6 +122,61 @@ def cropped(camera: CameraModel, window: Window) -> CameraModel:
     return replace(camera, u0=camera.u0 - x, v0=camera.v0 - y, width=w, height=h)
 
 
+def seen_windows(camera: CameraModel, corners: Array, near: float, far: float) -> list[Window]:
+    """The rectangles of ``camera``'s image that bound the boxes whose corners (n, 8, 3) are
+    given in its frame (module docstring), each grown by ``SEEN_MARGIN``, those that overlap
+    merged into the rectangle that bounds them; none when it sees no box."""
+    X, Y, Z = corners[..., 0], corners[..., 1], corners[..., 2]
+    inside = [  # >= 0 inside each plane of the frustum of pixels [-1/2, W - 1/2] x [-1/2, H - 1/2]
+        camera.fu * X + (camera.u0 + 0.5) * Z,
+        (camera.width - 0.5 - camera.u0) * Z - camera.fu * X,
+        camera.fv * Y + (camera.v0 + 0.5) * Z,
+        (camera.height - 0.5 - camera.v0) * Z - camera.fv * Y,
+        Z - near,
+        far - Z,
+    ]
+    seen = ~np.any([np.all(d < 0, axis=-1) for d in inside], axis=0)
+    if np.any(Z[seen] <= near):
+        return [(0, 0, camera.width, camera.height)]
+    size = np.array([camera.width, camera.height])
+    boxes = []
+    for box in corners[seen]:
+        uv = camera.project(box)
+        lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - SEEN_MARGIN, 0)
+        hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + SEEN_MARGIN + 1, size)
+        boxes.append((*lo.astype(int).tolist(), *hi.astype(int).tolist()))
+    return [(x0, y0, x1 - x0, y1 - y0) for x0, y0, x1, y1 in merged_boxes(boxes)]
+
+
+def merged_boxes(boxes: list[tuple[int, ...]]) -> list[tuple[int, ...]]:
+    """Boxes (x0, y0, x1, y1), those that overlap replaced by the box that bounds them, until
+    none overlap."""
+    boxes = list(boxes)
+    i = 0
+    while i < len(boxes):
+        for j in range(i + 1, len(boxes)):
+            a, b = boxes[i], boxes[j]
+            if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                boxes[i] = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                del boxes[j]
+                i = -1  # the grown box may overlap one already passed
+                break
+        i += 1
+    return boxes
+
+
+def seen_part(renderer: WindowRenderer, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
+    """The whole image of a renderer, rendered over its ``seen_windows`` alone, the rest
+    empty space."""
+    camera = renderer.camera
+    corners_c = transform_points(inverse(wMc), scene_of(client).corners_w(client))
+    image = np.full((camera.height, camera.width), BACKGROUND, dtype=np.uint8)
+    for window in seen_windows(camera, corners_c, renderer.near, renderer.far):
+        x, y, w, h = window
+        image[y : y + h, x : x + w] = renderer.render(client, wMc, window)
+    return image
+
+
 class PerspectiveRenderer:
     """Grayscale images of a pybullet scene through a pinhole camera, with TinyRenderer (CPU),
     no shadows and a fixed light, supersampled ``k`` times per axis."""
@@ -116,7 +199,9 @@ class PerspectiveRenderer:
     ) -> NDArray[np.uint8]:
         """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame);
         with ``window``, only that part of it."""
-        camera = self.camera if window is None else cropped(self.camera, window)
+        if window is None:
+            return seen_part(self, client, wMc)
+        camera = cropped(self.camera, window)
         fine = supersampled(camera, self.supersampling)
         projection = projection_matrix(fine, self.near, self.far, TINY_RENDERER_OFFSET)
         _, _, rgba, _, _ = p.getCameraImage(

@@ -108,6 +108,11 @@ class Scene:
                     links[body, link] = _matrix(state[4], state[5])
         return np.array([links[s.body, s.link] @ s.lMv for s in self.shapes]).reshape(-1, 4, 4)
 
+    def corners_w(self, client: int) -> Array:
+        """The corners (n, 8, 3) of the shapes' bounding boxes now, in the world frame."""
+        wMv = self.poses(client)
+        return np.einsum("nij,nkj->nki", wMv[:, :3, :3], self.corners) + wMv[:, None, :3, 3]
+
 
 def _base_frame(client: int, body: int) -> Array:
     """wMl of a body's base link: its inertial frame's pose times the inverse of lMi."""
