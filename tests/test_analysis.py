@@ -23,7 +23,7 @@ from replicate.analysis.load import read_messages, read_metadata
 from replicate.analysis.plots import figure
 from replicate.cli import main
 from replicate.errors import UsageError
-from replicate.servo import outcome
+from replicate.status import Status, final_status
 
 
 def recomputed(log: Path) -> dict[str, float]:
@@ -83,24 +83,30 @@ def test_analysis_agrees_with_the_log_recomputed(shipped_runs, name, features):
 
 
 @pytest.mark.parametrize(("name", "features"), [("A2", "sp"), ("A2", "pp"), ("B5", "sp")])
-def test_the_metadata_names_the_feature_set_and_the_log_itself_agrees(shipped_runs, name, features):
+def test_the_metadata_describes_the_run(shipped_runs, name, features):
+    """Feature set, labels, points, joints and camera, as the log's tables are sized (an
+    older log without them: tests/test_log_description.py)."""
     _, log = shipped_runs(name, features)
-    loaded = load_log(log)
-    assert read_metadata(log)["features"] == loaded.metadata["features"] == features
-    # an older log, without the key: the set is recognised from s and p_s
-    del loaded.metadata["features"]
-    assert loaded.features == features
+    loaded, meta = load_log(log), read_metadata(log)
+    assert meta["features"] == loaded.features == features
+    d = loaded.description
+    assert list(d.labels) == json.loads(meta["labels"]) and len(d.labels) == 6
+    assert d.n_points == int(meta["n_points"]) == len(loaded.experiment["points"]) == 3
+    assert list(d.joint_names) == json.loads(meta["joint_names"])
+    assert len(d.joint_names) == (6 if name.startswith("B") else 0)
+    assert d.camera == {"model": loaded.camera, **loaded.experiment["camera"]}
+    assert loaded.feature_columns("s") == [f"s_{label}" for label in d.labels]
 
 
 @pytest.mark.parametrize(
-    ("features", "title"),
-    [("sp", "A2 s_sp: converged"), ("pp", "A2 s_pp: converged to another global minimum")],
+    ("features", "title"), [("sp", "A2 s_sp: converged"), ("pp", "A2 s_pp: other_minimum")]
 )
-def test_figure_titles_say_how_the_run_ended_as_its_summary_does(shipped_runs, features, title):
+def test_figure_titles_say_how_the_run_ended(shipped_runs, features, title):
     summary, log = shipped_runs("A2", features)
     fig = figure("errors", load_log(log))
     assert fig.get_suptitle() == title
-    assert title.endswith(outcome(summary.status, summary.final_translation_m))
+    status = final_status(summary.status, summary.final_translation_m, summary.final_rotation_deg)
+    assert title.endswith(status)
 
 
 def test_frames_hold_every_field_under_a_flat_name(shipped_runs):
@@ -109,9 +115,12 @@ def test_frames_hold_every_field_under_a_flat_name(shipped_runs):
     servo, pose, points = (loaded.frames[t] for t in ("/servo", "/camera_pose", "/points"))
     raw = read_messages(log, "/servo")
     assert loaded.messages == 3 * len(raw) and loaded.metadata["experiment"]["name"] == "A2"
-    assert np.array_equal(servo[[f"e{i}" for i in range(1, 7)]], [m["e"] for m in raw])
+    e = ["e_x0", "e_y0", "e_x1", "e_y1", "e_x2", "e_y2"]
+    assert loaded.feature_columns("e") == e
+    assert np.array_equal(servo[e], [m["e"] for m in raw])
     assert np.array_equal(servo[["vx", "vy", "vz", "wx", "wy", "wz"]], [m["v"] for m in raw])
-    assert servo["cond_Lv"].isna().all() and servo["status"].iloc[-1] == "converged"
+    assert servo["cond_Lv"].isna().all() and servo["status"].iloc[-1] == "other_minimum"
+    assert servo["status"].iloc[:-1].isna().all()
     raw_pose = read_messages(log, "/camera_pose")[-1]
     assert list(pose.iloc[-1][["tx", "ty", "tz"]]) == raw_pose["translation"]
     assert pose.iloc[-1]["Z2"] == raw_pose["points"][2][2]
@@ -126,7 +135,11 @@ def test_robot_frames_and_feature_set(shipped_runs):
     assert loaded.camera == "unified" and loaded.features == "sp"
     joints, tf = loaded.frames["/joints"], loaded.frames["/tf"]
     raw = read_messages(log, "/joints")
-    assert np.array_equal(joints[[f"q{i}" for i in range(1, 7)]], [m["q"] for m in raw])
+    q = [f"q_joint{i}" for i in range(1, 7)]
+    assert [f"q_{name}" for name in loaded.description.joint_names] == q
+    assert np.array_equal(joints[q], [m["q"] for m in raw])
+    assert np.array_equal(joints[[f"dq_cmd_joint{i}" for i in range(1, 7)]],
+                          [m["dq_commanded"] for m in raw])  # fmt: skip
     assert {"camera_tx", "camera_qw", "target_tz", "desired_camera_qx"} <= set(tf.columns)
     assert len(loaded.frames["/image"]) == len(loaded.frames["/camera_calibration"])
     assert (loaded.frames["/camera_calibration"]["fx"] == 722.91).all()
@@ -159,7 +172,7 @@ def test_a_cut_log_plots_what_it_recovered(shipped_runs, tmp_path, capsys):
     half.write_bytes(data[: len(data) // 2])
     early.write_bytes(data[:3000])  # the metadata, no message
     assert main(["plot", str(half), "--out", str(tmp_path / "figures")]) == 0
-    assert len(list((tmp_path / "figures").glob("half-*.png"))) == 5
+    assert len(list((tmp_path / "figures").glob("half-*.png"))) == 4  # s_pp: no cond(L_v)
     assert main(["plot", str(early), "--out", str(tmp_path / "figures")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nothing to plot" in err
@@ -220,3 +233,19 @@ def test_analyze_writes_csv_parquet_and_json(shipped_runs, tmp_path):
     assert parquet["max_v_m_s"].iloc[0] < 1e-9 < parquet["max_v_m_s"].iloc[1]
     table = replicate("analyze", *logs)
     assert table.returncode == 0 and len(table.stdout.splitlines()) == 3
+
+
+def test_another_global_minimum_reads_other_minimum_in_every_table(shipped_runs, tmp_path):
+    """A2 and A6 with s_pp converge in the image far from the desired pose: their outcome is
+    other_minimum on the terminal and in CSV, JSON and Parquet (replicate.status)."""
+    runs = [("A2", "sp"), ("A2", "pp"), ("A6", "pp")]
+    logs = [str(shipped_runs(name, features)[1]) for name, features in runs]
+    out = {kind: tmp_path / f"table.{kind}" for kind in ("csv", "parquet", "json")}
+    result = replicate("analyze", *logs, *(f"--{k}={p}" for k, p in out.items()))
+    assert result.returncode == 0, result.stderr
+    expected = [Status.CONVERGED, Status.OTHER_MINIMUM, Status.OTHER_MINIMUM]
+    assert list(pd.read_csv(out["csv"])["outcome"]) == expected
+    assert list(pd.read_parquet(out["parquet"])["outcome"]) == expected
+    assert [r["outcome"] for r in json.loads(out["json"].read_text())] == expected
+    lines = replicate("analyze", *logs).stdout.splitlines()[1:]
+    assert [line.split()[3] for line in lines] == expected

@@ -9,15 +9,19 @@ import io
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.image
 import pytest
+from synthetic import CAMERA, perspective, synthetic_log, unit_vectors
 
-from replicate.analysis import plots
+from replicate.analysis import load_logs, plots, table
 from replicate.analysis.claims import CHECKS, STRAIGHT_REL, check
+from replicate.analysis.report import Section, report_html
 from replicate.cli import main
-from replicate.experiments import available, load
+from replicate.experiments import available, load, resolve
+from replicate.log import RunDescription
 
 EXPERIMENTS = [load(p) for p in available()]
 
@@ -85,6 +89,45 @@ def test_report_runs_the_experiments_it_is_given(tmp_path):
     assert list(sections(out.read_text())) == ["A4"]
 
 
+def test_report_says_other_minimum_for_a2_and_a6_with_s_pp(report):
+    """Their outcome in the tables of all runs and of the sections, and the claim passing
+    on it; s_sp converges."""
+    found = sections(report)
+    for name in ("A2", "A6"):
+        for where in (report.split("<h2>All claims</h2>")[0], found[name]):
+            assert re.search(rf"<td>{name}</td>\s*<td>pp</td>\s*<td>\w+</td>\s*"
+                             r"<td>other_minimum</td>", where), name  # fmt: skip
+            assert re.search(rf"<td>{name}</td>\s*<td>sp</td>\s*<td>\w+</td>\s*"
+                             r"<td>converged</td>", where), name  # fmt: skip
+        claim = re.search(r"<td>s_pp</td><td>other_minimum</td>.*?<td>([^<]*)</td>"
+                          r'<td class="(\w+)">', found[name])  # fmt: skip
+        assert claim.group(1).startswith("other_minimum, ") and claim.group(2) == "pass"
+
+
+def test_report_of_a_nine_feature_and_a_seven_joint_log(tmp_path):
+    """Synthetic logs (tests/synthetic.py) of sets the paper never ran: their rows, their
+    claims and their figures, with nothing special about them."""
+    us = RunDescription("us", tuple(f"ps{i}{a}" for i in range(3) for a in "xyz"), 3, (), CAMERA)
+    panda = RunDescription("pp", tuple(f"{a}{i}" for i in range(4) for a in "xy"), 4,
+                           tuple(f"panda_joint{i}" for i in range(1, 8)), CAMERA)  # fmt: skip
+    logs = load_logs([
+        synthetic_log(tmp_path / "S-us.mcap", us, unit_vectors),
+        synthetic_log(tmp_path / "S-pp.mcap", panda, perspective, (0.3, 0, 0), cond_Lv=True),
+    ])  # fmt: skip
+    a2 = resolve("A2")
+    claims = {"us": ["converges"], "pp": ["other_minimum"]}
+    exp = replace(a2, name="S", title="synthetic", paper=replace(a2.paper, claims=claims))
+    page = report_html([Section(exp, logs, table(logs))])
+    body = sections(page)["S"]
+    assert re.search(r"<td>S</td>\s*<td>us</td>\s*<td>perspective</td>\s*<td>converged</td>",
+                     body)  # fmt: skip
+    assert re.search(r"<td>S</td>\s*<td>pp</td>\s*<td>perspective</td>\s*"
+                     r"<td>other_minimum</td>", body)  # fmt: skip
+    assert re.findall(r'<td class="(\w+)">', body) == ["pass", "pass"]
+    (figure,) = decoded_pngs(body)
+    assert figure.shape[1] >= 800 and figure.std() > 0.05
+
+
 def test_report_from_a_folder_without_the_logs_is_one_line_exit_2(tmp_path, capsys):
     assert main(["report", "A2", "--logs", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 2
     err = capsys.readouterr().err
@@ -96,6 +139,7 @@ def test_plot_renders_every_figure_type(shipped_runs, tmp_path, fmt):
     logs = [shipped_runs("A2", f)[1] for f in ("sp", "pp")] + [shipped_runs("B5", "sp")[1]]
     assert main(["plot", *map(str, logs), "--out", str(tmp_path), "--format", fmt]) == 0
     expected = {f"{log.stem}-{kind}.{fmt}" for log in logs for kind in plots.SINGLE}
+    expected -= {f"A2-pp-cond.{fmt}"}  # s_pp has no L_v block: no cond(L_v) figure
     expected.add(f"A2-comparison.{fmt}")
     assert {p.name for p in tmp_path.iterdir()} == expected
     assert set(plots.FIGURE_KINDS) == {*plots.SINGLE, "comparison"}
@@ -126,7 +170,8 @@ def row(**changes) -> dict:
         ("rotation_only", {"max_v_m_s": 9e-10}, True),
         ("rotation_only", {"max_v_m_s": 1e-9}, False),
         ("translates", {"max_v_m_s": 0.2}, True),
-        ("other_minimum", {"final_translation_mm": 987.0}, True),
+        ("other_minimum", {"outcome": "other_minimum", "final_translation_mm": 987.0}, True),
+        ("other_minimum", {"final_translation_mm": 987.0}, False),  # the outcome decides
         ("other_minimum", {}, False),
         ("small_translation", {}, True),
         ("small_translation", {"max_v_m_s": 0.0}, False),

@@ -1,6 +1,7 @@
 """The paper's claims (``[paper.claims]`` of each experiment file), checked on a run's row
 of ``metrics.analyze``. Every check states its bound; a claim without one is reported as
-not checked rather than guessed.
+not checked rather than guessed. How a run ended is its outcome, ``replicate.status``'s
+(``other_minimum`` included), never redefined here.
 """
 
 from __future__ import annotations
@@ -11,11 +12,17 @@ from typing import Any
 
 import numpy as np
 
-from replicate.servo import REACHED_DEG, REACHED_M
+from replicate.status import (
+    OTHER_MINIMUM_DEG,
+    OTHER_MINIMUM_M,
+    REACHED_DEG,
+    REACHED_M,
+    Status,
+    reached,
+)
 
 ZERO_V_M_S = 1e-9  # a translational velocity below this is numerically zero
 TRANSLATES_M_S = 0.1  # s_pp under a pure rotation: translational velocities, > 0.1 m/s
-OTHER_MINIMUM_MM = 500.0  # image error converged with the pose more than 0.5 m off
 SMALL_V_M_S = 5e-3  # B1: small translational velocities, below 5 mm/s (and not zero)
 STRAIGHT_REL = 0.05  # B2: each image path within 5 % of its length of a straight segment
 
@@ -36,17 +43,16 @@ def _converges(r: Row) -> tuple[str, bool]:
     measured = (
         f"{r['outcome']}, {r['final_translation_mm']:.4g} mm, {r['final_rotation_deg']:.4g} deg"
     )
-    ok = (
-        r["outcome"] == "converged"
-        and r["final_translation_mm"] < 1e3 * REACHED_M
-        and r["final_rotation_deg"] < REACHED_DEG
-    )
-    return measured, ok
+    near = reached(1e-3 * r["final_translation_mm"], r["final_rotation_deg"])
+    return measured, bool(r["outcome"] == Status.CONVERGED and near)
 
 
 def _other_minimum(r: Row) -> tuple[str, bool]:
-    measured = f"{r['outcome']}, |e| = {r['final_e']:.3g}, {r['final_translation_mm']:.1f} mm"
-    return measured, r["outcome"] == "converged" and r["final_translation_mm"] > OTHER_MINIMUM_MM
+    measured = (
+        f"{r['outcome']}, |e| = {r['final_e']:.3g}, {r['final_translation_mm']:.1f} mm, "
+        f"{r['final_rotation_deg']:.1f} deg"
+    )
+    return measured, r["outcome"] == Status.OTHER_MINIMUM
 
 
 def _max_v(test: Callable[[float], bool]) -> Callable[[Row], tuple[str, bool]]:
@@ -61,7 +67,8 @@ def _straight(r: Row) -> tuple[str, bool]:
 
 CHECKS: dict[str, tuple[str, Callable[[Row], tuple[str, bool]]]] = {
     "converges": (
-        f"outcome converged, final pose within {1e3 * REACHED_M:g} mm and {REACHED_DEG:g} deg",
+        f"outcome {Status.CONVERGED}, final pose within {1e3 * REACHED_M:g} mm and "
+        f"{REACHED_DEG:g} deg",
         _converges,
     ),
     "rotation_only": (
@@ -73,7 +80,8 @@ CHECKS: dict[str, tuple[str, Callable[[Row], tuple[str, bool]]]] = {
         _max_v(lambda v: v > TRANSLATES_M_S),
     ),
     "other_minimum": (
-        f"|e| converged with the camera more than {OTHER_MINIMUM_MM / 1e3:g} m from c*",
+        f"outcome {Status.OTHER_MINIMUM}: |e| converged with the camera more than "
+        f"{1e3 * OTHER_MINIMUM_M:g} mm or {OTHER_MINIMUM_DEG:g} deg from c*",
         _other_minimum,
     ),
     "small_translation": (

@@ -63,7 +63,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     by_experiment: dict[str, list[Log]] = defaultdict(list)
     for log in logs:
         by_experiment[log.name].append(log)
-        for kind in plots.SINGLE:
+        for kind in plots.kinds(log):
             path = args.out / f"{log.path.stem}-{kind}.{args.format}"
             _writing(path, lambda p, kind=kind, log=log: plots.save(plots.figure(kind, log), p))
     for name, group in by_experiment.items():

@@ -20,12 +20,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from replicate.analysis.frames import PIXEL, of_point
 from replicate.analysis.load import Log
 from replicate.geometry import Array
 
 MIN_CHORD_M = 1e-3  # below this the start-to-end distance cannot normalise a path length
 FRACTION = 0.01  # "time to 1 % of the initial error"
-E_COLUMNS = [f"e{i}" for i in range(1, 7)]
 
 # column -> (header on the terminal, format)
 COLUMNS: dict[str, tuple[str, str]] = {
@@ -75,15 +75,16 @@ def segment_deviation(m: Array) -> float:
     return float(np.linalg.norm(m - (a + s[:, None] * ab), axis=1).max())
 
 
-def image_paths(points: pd.DataFrame) -> list[Array]:
+def image_paths(points: pd.DataFrame, n_points: int) -> list[Array]:
     """Each point's pixel path (n, 2), from the /points frame."""
-    return [points[[f"u{i}", f"v{i}"]].to_numpy(float) for i in range(3)]
+    return [points[of_point(PIXEL, i)].to_numpy(float) for i in range(n_points)]
 
 
-def _image_deviation(points: pd.DataFrame | None) -> tuple[float, float]:
-    if points is None or points.empty:
+def _image_deviation(log: Log) -> tuple[float, float]:
+    points = log.frames.get("/points")
+    if points is None:
         return float("nan"), float("nan")
-    paths = image_paths(points)
+    paths = image_paths(points, log.description.n_points)
     deviations = [segment_deviation(m) for m in paths]
     chords = [float(np.linalg.norm(m[-1] - m[0])) for m in paths]
     relative = [d / c if c > 0 else float("nan") for d, c in zip(deviations, chords, strict=True)]
@@ -102,18 +103,15 @@ def analyze(log: Log) -> dict[str, Any]:
         "experiment": log.name,
         "features": log.features,
         "camera": log.camera,
-        "outcome": "truncated" if log.truncated else "unknown",
+        "outcome": log.outcome,
         **{c: nan for c in list(COLUMNS)[4:]},
         "duration_s": nan,
         "path_length_m": nan,
         "image_deviation_rel": nan,
     }
     if servo is not None and not servo.empty:
-        e_norm = np.linalg.norm(servo[E_COLUMNS].to_numpy(float), axis=1)
+        e_norm = np.linalg.norm(servo[log.feature_columns("e")].to_numpy(float), axis=1)
         finite = e_norm[np.isfinite(e_norm)]
-        if not log.truncated:
-            status = servo["status"].iloc[-1]
-            row["outcome"] = "unknown" if pd.isna(status) else status
         row |= {
             "steps": int(servo["k"].iloc[-1]),
             "duration_s": float(servo["t"].iloc[-1]),
@@ -121,7 +119,7 @@ def analyze(log: Log) -> dict[str, Any]:
             "final_e": float(finite[-1]) if finite.size else nan,
             "max_v_m_s": _max_norm(servo, ["vx", "vy", "vz"]),
             "max_w_rad_s": _max_norm(servo, ["wx", "wy", "wz"]),
-            "max_cond_Lv": float(servo["cond_Lv"].max()),  # NaN for s_pp
+            "max_cond_Lv": float(servo["cond_Lv"].max()),  # NaN: a set without L_v
         }
     if pose is not None and not pose.empty:
         c = pose[["tx", "ty", "tz"]].to_numpy(float)
@@ -132,9 +130,7 @@ def analyze(log: Log) -> dict[str, Any]:
             "path_length_m": path_length(c),
             "path_ratio": path_ratio(c),
         }
-    row["image_deviation_px"], row["image_deviation_rel"] = _image_deviation(
-        log.frames.get("/points")
-    )
+    row["image_deviation_px"], row["image_deviation_rel"] = _image_deviation(log)
     row |= {"truncated": log.truncated, "messages": log.messages, "log": str(log.path)}
     return row
 

@@ -1,13 +1,16 @@
 """Figures in the paper's style (Figs. 5-15): image trajectories of the points over the
 desired image, errors and camera velocities against time, the camera's 3D trajectory with
 the cylinder of singularities, cond(L_v) against time; and one figure that sets several
-runs of an experiment side by side (s_sp beside s_pp, as Figs. 5-9 compare them).
+runs of an experiment side by side (s_sp beside s_pp, as Figs. 5-9 compare them). Points,
+features, their labels and the camera are the run's description (``Log.description``); a
+panel a run has nothing for (cond(L_v) of a set without an L_v block) is left out.
 
 Matplotlib's object API only (``Figure``, no pyplot state), so any backend-free process
 can render them; ``save`` writes PNG, SVG or PDF.
 
 The cylinder (Theorem 1, SPEC 7): det L_v = 0 when the optical centre lies on the cylinder
-whose section is the circle through the three points, with its axis normal to their plane.
+whose section is the circle through the three points, with its axis normal to their plane
+(drawn for runs of three points, the theorem's).
 Through P0, P1, P2 with a = P1 - P0, b = P2 - P0, n = a x b, the circle's centre is
 
     C = P0 + (|b|^2 (n x a) + |a|^2 (b x n)) / (2 |n|^2),   radius |C - P0|.
@@ -15,6 +18,7 @@ Through P0, P1, P2 with a = P1 - P0, b = P2 - P0, n = a x b, the circle's centre
 
 from __future__ import annotations
 
+import math
 import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -26,23 +30,15 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
+from replicate.analysis.frames import POSITION, of_point
 from replicate.analysis.load import Log
-from replicate.analysis.metrics import E_COLUMNS, image_paths
+from replicate.analysis.metrics import image_paths
 from replicate.analysis.scan import LogError
 from replicate.cameras import CameraModel
 from replicate.geometry import Array, pose, rotation, transform_points
-from replicate.servo import outcome
 
-ERROR_LABELS = {
-    "sp": ["$d_{01}$", "$d_{02}$", "$d_{12}$", r"$\xi_x$", r"$\xi_y$", r"$\xi_z$"],
-    "pp": ["$x_0$", "$y_0$", "$x_1$", "$y_1$", "$x_2$", "$y_2$"],
-}
-ERROR_UNITS = {
-    "sp": "e = s − s*  (d: unit sphere, ξ: rad)",
-    "pp": "e = s − s*  (normalised coordinates)",
-}
-COLORS = ["C0", "C1", "C2"]
 MIN_SPAN = 1e-3  # velocity axes span at least +-1e-3 (m/s, rad/s)
+LEGEND_ROWS = 4  # error labels per legend column
 
 
 def circumcircle(P: Array) -> tuple[Array, float, Array]:
@@ -61,29 +57,29 @@ def desired_points(log: Log) -> Array:
     """The points in the desired camera frame, P*_i = c*Mc cP_i (constant; first step)."""
     first = log.frames["/camera_pose"].iloc[0]
     cdMc = pose(_vector(first, ["tx", "ty", "tz"]), _vector(first, ["tux", "tuy", "tuz"]))
-    P_c = np.array([[first[f"{a}{i}"] for a in "XYZ"] for i in range(3)])
+    P_c = np.array([_vector(first, of_point(POSITION, i)) for i in range(log.description.n_points)])
     return transform_points(cdMc, P_c)
 
 
+def camera_model(log: Log) -> CameraModel:
+    """The logged camera (``RunDescription.camera``: its model's name and parameters)."""
+    return CameraModel(**{k: v for k, v in log.description.camera.items() if k != "model"})
+
+
 def _title(log: Log) -> str:
-    """The run and how it ended, as its end-of-run screen says (``servo.outcome``)."""
-    if log.truncated:
-        return f"{log.name} s_{log.features}: truncated"
-    final = log.frames["/camera_pose"].iloc[-1]
-    translation_m = float(np.linalg.norm(_vector(final, ["tx", "ty", "tz"])))
-    status = outcome(log.frames["/servo"]["status"].iloc[-1], translation_m)
-    return f"{log.name} s_{log.features}: {status}"
+    """The run and how it ended: its outcome (``Log.outcome``), as ``analyze`` says it."""
+    return f"{log.name} s_{log.features}: {log.outcome}"
 
 
 def draw_image(ax: Axes, log: Log) -> None:
     """Each point's pixel path, its initial pixel and its desired one: the projection of
     P*_i through the logged camera model."""
-    camera = CameraModel(**log.experiment["camera"])
+    camera = camera_model(log)
     desired = camera.project(desired_points(log))
-    for i, m in enumerate(image_paths(log.frames["/points"])):
-        ax.plot(m[:, 0], m[:, 1], color=COLORS[i], lw=1.2, label=f"point {i}")
-        ax.plot(*m[0], "o", mfc="none", mec=COLORS[i], ms=7)
-        ax.plot(*desired[i], "*", color=COLORS[i], mec="k", ms=11)
+    for i, m in enumerate(image_paths(log.frames["/points"], log.description.n_points)):
+        ax.plot(m[:, 0], m[:, 1], color=f"C{i}", lw=1.2, label=f"point {i}")
+        ax.plot(*m[0], "o", mfc="none", mec=f"C{i}", ms=7)
+        ax.plot(*desired[i], "*", color=f"C{i}", mec="k", ms=11)
     ax.add_patch(
         Rectangle((-0.5, -0.5), camera.width, camera.height, fill=False, ls="--", ec="0.5")
     )
@@ -101,13 +97,13 @@ def draw_image(ax: Axes, log: Log) -> None:
 
 
 def draw_errors(ax: Axes, log: Log) -> None:
-    servo = log.frames["/servo"]
-    labels = ERROR_LABELS.get(log.features, [f"$e_{i}$" for i in range(1, 7)])
-    for column, label in zip(E_COLUMNS, labels, strict=True):
+    """Each feature's error, labelled as the feature set labels it."""
+    servo, labels = log.frames["/servo"], log.description.labels
+    for column, label in zip(log.feature_columns("e"), labels, strict=True):
         ax.plot(servo["t"], servo[column], label=label)
     ax.axhline(0, color="0.6", lw=0.6)
-    ax.set(xlabel="t (s)", ylabel=ERROR_UNITS.get(log.features, "e = s − s*"), title="errors")
-    ax.legend(fontsize=8, ncol=2)
+    ax.set(xlabel="t (s)", ylabel="e = s − s*", title="errors")
+    ax.legend(fontsize=8, ncol=math.ceil(len(labels) / LEGEND_ROWS))
 
 
 def _velocity(ax: Axes, log: Log, columns: tuple[str, ...], symbol: str, unit: str) -> None:
@@ -139,15 +135,17 @@ def draw_rotational_velocity(ax: Axes, log: Log) -> None:
     ax.set(xlabel="t (s)", ylabel="ω (rad/s)", title="rotational velocity")
 
 
+def has_cond(log: Log) -> bool:
+    """Whether the run logged cond(L_v) (its set has an L_v block)."""
+    return bool(log.frames["/servo"]["cond_Lv"].notna().any())
+
+
 def draw_cond(ax: Axes, log: Log) -> None:
     servo = log.frames["/servo"]
+    ax.plot(servo["t"], servo["cond_Lv"], color="C3", label="cond(L_v)")
+    ax.set_ylim(0, 1.1 * servo["cond_Lv"].max())  # cond >= 1: from 0, no offset
     ax.set(xlabel="t (s)", ylabel="cond(L_v)", title="condition number of L_v")
-    if servo["cond_Lv"].notna().any():
-        ax.plot(servo["t"], servo["cond_Lv"], color="C3", label="cond(L_v)")
-        ax.set_ylim(0, 1.1 * servo["cond_Lv"].max())  # cond >= 1: from 0, no offset
-        ax.legend(fontsize=8)
-    else:
-        ax.text(0.5, 0.5, f"s_{log.features}: no L_v block", ha="center", transform=ax.transAxes)
+    ax.legend(fontsize=8)
 
 
 def _screen(P: Array) -> Array:
@@ -156,15 +154,10 @@ def _screen(P: Array) -> Array:
     return np.asarray(P)[..., [0, 2, 1]]
 
 
-def draw_trajectory(ax: Axes, log: Log) -> None:
-    """The camera centre c*tc in the desired camera frame c*, the optical axis at the start
-    and at the end, the three points and the cylinder of singularities through them."""
-    pose_df = log.frames["/camera_pose"]
-    c = pose_df[["tx", "ty", "tz"]].to_numpy(float)
-    P = desired_points(log)
+def _draw_cylinder(ax: Axes, P: Array, everything: Array, size: float) -> Patch:
+    """The cylinder of singularities through the three points P, along its axis as far as
+    ``everything`` reaches; its legend entry."""
     centre, radius, n = circumcircle(P)
-    everything = np.vstack([c, P, np.zeros((1, 3))])
-    size = max(float(np.ptp(everything, axis=0).max()), 2 * radius)
     heights = (everything - centre) @ n
     span = np.linspace(heights.min() - 0.05 * size, heights.max() + 0.05 * size, 2)
     u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
@@ -173,6 +166,19 @@ def draw_trajectory(ax: Axes, log: Log) -> None:
     ring = radius * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * np.cross(n, u))
     surface = _screen(centre + ring[:, None, :] + span[None, :, None] * n)
     ax.plot_surface(*surface.transpose(2, 0, 1), color="C7", alpha=0.15, linewidth=0)
+    return Patch(color="C7", alpha=0.3, label="cylinder of singularities")
+
+
+def draw_trajectory(ax: Axes, log: Log) -> None:
+    """The camera centre c*tc in the desired camera frame c*, the optical axis at the start
+    and at the end, the points, and for three points the cylinder of singularities through
+    them."""
+    pose_df = log.frames["/camera_pose"]
+    c = pose_df[["tx", "ty", "tz"]].to_numpy(float)
+    P = desired_points(log)
+    three = len(P) == 3
+    everything = np.vstack([c, P, np.zeros((1, 3))])
+    size = max(float(np.ptp(everything, axis=0).max()), 2 * circumcircle(P)[1] if three else 0)
     ax.plot(*_screen(np.vstack([P, P[:1]])).T, "k-o", ms=4, lw=0.8, label="points P*")
     ax.plot(*_screen(c).T, color="C0", lw=1.5, label="camera centre")
     ax.plot(*_screen(c[0]), "o", color="C0", mfc="none", ms=8, label="initial")
@@ -192,8 +198,9 @@ def draw_trajectory(ax: Axes, log: Log) -> None:
             ms=12,
             label="optical axis (blue: start, red: end)",
         ),
-        Patch(color="C7", alpha=0.3, label="cylinder of singularities"),
     ]
+    if three:
+        handles.append(_draw_cylinder(ax, P, everything, size))
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(-0.1, 1.02))
     middle = _screen(everything.min(axis=0) + everything.max(axis=0)) / 2
     half = 0.6 * size
@@ -227,23 +234,38 @@ ROWS: tuple[tuple[Drawer, float], ...] = (
     (draw_cond, 3.0),
 )
 FIGURE_KINDS = (*SINGLE, "comparison")
+APPLIES: dict[Drawer, Callable[[Log], bool]] = {draw_cond: has_cond}
+"""The panels drawn only for the runs that have what they show; the others, for every run."""
+
+
+def check_plottable(log: Log) -> None:
+    """Raise ``LogError`` unless the log has what every figure draws (a cut log may not)."""
+    missing = [c for c in ("/servo", "/camera_pose", "/points") if c not in log.frames]
+    if missing or not log.description.camera:
+        what = ", ".join(missing) if missing else "camera in its metadata"
+        raise LogError(f"{log.path}: nothing to plot, the log has no {what}")
+
+
+def drawn(drawer: Drawer, log: Log) -> bool:
+    """Whether ``log`` has what the panel ``drawer`` shows."""
+    return APPLIES.get(drawer, lambda _: True)(log)
+
+
+def kinds(log: Log) -> list[str]:
+    """The figures of ``SINGLE`` that ``log`` has every panel of (``LogError`` for a log
+    with nothing to plot)."""
+    check_plottable(log)
+    return [kind for kind, (drawers, _) in SINGLE.items() if all(drawn(d, log) for d in drawers)]
 
 
 def _add_axes(fig: Figure, spec, drawer: Drawer) -> Axes:
     return fig.add_subplot(spec, projection="3d" if drawer is draw_trajectory else None)
 
 
-def check_plottable(log: Log) -> None:
-    """Raise ``LogError`` unless the log has what every figure draws (a cut log may not)."""
-    missing = [c for c in ("/servo", "/camera_pose", "/points") if c not in log.frames]
-    if missing or "camera" not in log.experiment:
-        what = ", ".join(missing) if missing else "the experiment metadata"
-        raise LogError(f"{log.path}: nothing to plot, the log has no {what}")
-
-
 def figure(kind: str, log: Log) -> Figure:
-    """One figure of one run: ``kind`` is a key of ``SINGLE``."""
-    check_plottable(log)
+    """One figure of one run: ``kind`` is one of ``kinds(log)``."""
+    if kind not in kinds(log):
+        raise LogError(f"{log.path}: no {kind} figure, s_{log.features} does not log what it shows")
     drawers, size = SINGLE[kind]
     fig = Figure(figsize=size, layout="constrained")
     grid = fig.add_gridspec(len(drawers), 1)
@@ -255,14 +277,18 @@ def figure(kind: str, log: Log) -> Figure:
 
 def comparison(logs: Sequence[Log]) -> Figure:
     """The runs side by side, one column each (s_sp beside s_pp), every panel of a run in
-    its column: image trajectories, 3D trajectory, errors, velocities, cond(L_v)."""
+    its column: image trajectories, 3D trajectory, errors, velocities, cond(L_v) (a row
+    only where a run has its panel, left blank in the columns of the others)."""
     for log in logs:
         check_plottable(log)
-    heights = [h for _, h in ROWS]
+    rows = [(drawer, h) for drawer, h in ROWS if any(drawn(drawer, log) for log in logs)]
+    heights = [h for _, h in rows]
     fig = Figure(figsize=(6.2 * len(logs), sum(heights)), layout="constrained")
-    grid = fig.add_gridspec(len(ROWS), len(logs), height_ratios=heights)
+    grid = fig.add_gridspec(len(rows), len(logs), height_ratios=heights)
     for j, log in enumerate(logs):
-        for i, (drawer, _) in enumerate(ROWS):
+        for i, (drawer, _) in enumerate(rows):
+            if not drawn(drawer, log):
+                continue
             ax = _add_axes(fig, grid[i, j], drawer)
             drawer(ax, log)
             if i == 0:

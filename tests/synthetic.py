@@ -1,0 +1,108 @@
+"""Logs made up for the analysis tests, independent of the feature sets, robots and servo
+loop: a few steps of a run written through ``replicate.log.Recorder`` with any
+``RunDescription``, and an older log made from any log by dropping the metadata keys that
+older versions did not write."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from replicate.cameras import CameraModel
+from replicate.geometry import Array, inverse, pose, transform_points
+from replicate.log import CAMERA_POSE_SCHEMA, POINTS_SCHEMA, SERVO_SCHEMA, Recorder, RunDescription
+
+JOINTS_SCHEMA = {"title": "replicate.Joints", "type": "object"}
+CAMERA = {"model": "perspective", "fu": 600.0, "fv": 600.0, "u0": 320.0, "v0": 240.0,
+          "width": 640, "height": 480, "xi_m": 0.0}  # fmt: skip
+DESIRED = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.0, 0.1, 0.5], [0.1, 0.12, 0.55]])
+"""The points in the desired camera frame, the first n_points of them."""
+DESCRIPTION_KEYS = ("features", "labels", "n_points", "joint_names", "camera")
+
+
+def unit_vectors(p_s: Array) -> Array:
+    """Features that are the unit vectors themselves (ps0x, ps0y, ps0z, ps1x, ...)."""
+    return p_s.ravel()
+
+
+def perspective(p_s: Array) -> Array:
+    """Features that are the points' perspective coordinates (x0, y0, x1, y1, ...)."""
+    return (p_s[:, :2] / p_s[:, 2:]).ravel()
+
+
+def synthetic_log(
+    path: Path,
+    description: RunDescription,
+    value: Callable[[Array], Array],
+    end: Iterable[float] = (0.0, 0.0, 0.0),
+    steps: int = 12,
+    cond_Lv: bool = False,
+) -> Path:
+    """A run of ``steps`` control steps: the camera goes in a straight line, turning, from
+    (0.05, -0.03, -0.2) m in the desired camera frame to ``end``; s = value(p_s) and
+    status ``converged`` on the last /servo message (wherever ``end`` is, as older logs
+    wrote it); /joints where the description names joints, cond(L_v) where asked."""
+    camera = CameraModel(**{k: v for k, v in description.camera.items() if k != "model"})
+    P_star = DESIRED[: description.n_points]
+    s_star = value(P_star / np.linalg.norm(P_star, axis=1, keepdims=True))
+    dt, n_joints = 0.1, len(description.joint_names)
+    translations = np.linspace([0.05, -0.03, -0.2], list(end), steps)
+    rotations = np.linspace([0.0, 0.0, 0.3], [0.0, 0.0, 0.0], steps)
+    experiment = {"name": "S", "title": "synthetic", "camera": asdict(camera)}
+    with Recorder(path, json.dumps(experiment), description) as rec:
+        for k, (translation, theta_u) in enumerate(zip(translations, rotations, strict=True)):
+            t, last = k * dt, k == steps - 1
+            P_c = transform_points(inverse(pose(translation, theta_u)), P_star)
+            p_s = P_c / np.linalg.norm(P_c, axis=1, keepdims=True)
+            s = value(p_s)
+            v = np.zeros(6) if last else np.r_[translations[k + 1] - translation, 0, 0, -0.3] / dt
+            rec.write("/servo", t, {
+                "t": t, "k": k, "s": s.tolist(), "s_star": s_star.tolist(),
+                "e": (s - s_star).tolist(), "v": v.tolist(),
+                "cond_Lv": 2.0 + 0.1 * k if cond_Lv else None, "saturated": False,
+                "status": "converged" if last else None,
+            }, SERVO_SCHEMA)  # fmt: skip
+            rec.write("/camera_pose", t, {
+                "t": t, "k": k, "translation": translation.tolist(),
+                "theta_u": theta_u.tolist(), "points": P_c.tolist(),
+            }, CAMERA_POSE_SCHEMA)  # fmt: skip
+            rec.write("/points", t, {
+                "t": t, "k": k, "pixels": camera.project(P_c).tolist(), "p_s": p_s.tolist(),
+                "held": [],
+            }, POINTS_SCHEMA)  # fmt: skip
+            if n_joints:
+                q = np.linspace(-0.5, 0.5, n_joints) + 0.01 * k
+                rec.write("/joints", t, {
+                    "t": t, "k": k, "q": q.tolist(), "dq_commanded": [0.1] * n_joints,
+                    "dq_measured": [0.1] * n_joints,
+                }, JOINTS_SCHEMA)  # fmt: skip
+    return path
+
+
+def older(log: Path, out: Path, drop: Iterable[str] = DESCRIPTION_KEYS) -> Path:
+    """``log`` as an older version wrote it: its metadata without the keys ``drop``, and
+    ``converged`` where the last status says ``other_minimum``; the same messages."""
+    drop = set(drop)
+    with log.open("rb") as f, out.open("wb") as g:
+        reader, writer = make_reader(f), Writer(g)
+        writer.start()
+        for record in reader.iter_metadata():
+            kept = {k: v for k, v in record.metadata.items() if k not in drop}
+            writer.add_metadata(record.name, kept)
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            if channel.id not in channels:
+                schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schema_id
+                )
+            data = message.data.replace(b'"status":"other_minimum"', b'"status":"converged"')
+            writer.add_message(channels[channel.id], message.log_time, data, message.publish_time)
+        writer.finish()
+    return out
