@@ -28,6 +28,10 @@ from replicate.linalg import solve_with_cond_bound
 
 MATRICES = ("current", "desired", "mean")
 DEPTHS = ("true", "scaled", "desired")
+MAX_GAIN = 1e3  # lambda (1/s)
+MAX_DT = 10.0  # the control period (s)
+MAX_SPEED = 1e3  # velocity saturation bounds (m/s, rad/s)
+MAX_DEPTH_SCALE = 1e3  # the factors a_i of depths = "scaled"
 TRUTH_DEPTHS = ("true", "scaled")
 """The depth models that take the true ranges from the simulator (the paper's simulations,
 by design); "desired" estimates them from the desired image alone."""
@@ -50,7 +54,7 @@ class Control:
     def read(t: Table) -> Control:
         c = t.table("control")
         depths = c.choice("depths", DEPTHS)
-        scale = c.vector("depth_scale", None, None)
+        scale = c.vector("depth_scale", None, None, high=MAX_DEPTH_SCALE)
         if scale is not None and (scale <= 0).any():
             raise ExperimentError("control.depth_scale: the factors a_i must be positive")
         pair = c.get("pair", list, [0, 1])
@@ -61,8 +65,9 @@ class Control:
         ):
             raise ExperimentError("control.pair: expected two different point indices")
         control = Control(
-            c.positive("gain"), c.positive("dt"), c.choice("matrix", MATRICES), depths, scale,
-            (pair[0], pair[1]), c.positive("max_v", None), c.positive("max_w", None),
+            c.positive("gain", MAX_GAIN), c.positive("dt", MAX_DT), c.choice("matrix", MATRICES),
+            depths, scale, (pair[0], pair[1]), c.positive("max_v", MAX_SPEED, None),
+            c.positive("max_w", MAX_SPEED, None),
         )  # fmt: skip
         c.done()
         return control

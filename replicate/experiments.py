@@ -12,6 +12,7 @@ anything runs.
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
@@ -44,7 +45,14 @@ class Paper:
     def read(t: Table) -> Paper:
         p = t.table("paper")
         claims = p.get("claims", dict, {})
-        paper = Paper(p.get("section", str), p.get("figure", str), p.get("reports", str), claims)
+        if not all(
+            isinstance(v, list) and all(isinstance(c, str) and len(c) <= 100 for c in v)
+            for v in claims.values()
+        ):
+            raise ExperimentError("paper.claims: expected lists of claim names per feature set")
+        paper = Paper(
+            p.text("section"), p.text("figure"), p.text("reports", max_length=1000), claims
+        )
         p.done()
         return paper
 
@@ -86,6 +94,21 @@ def _plain(x: Any) -> Any:
     return x
 
 
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+"""An experiment's name: it names the default log (logs/<name>-<features>.mcap), so it is
+a plain file-name stem that cannot leave the log directory."""
+
+
+def _name(t: Table) -> str:
+    name = t.text("name", max_length=64)
+    if not NAME.fullmatch(name) or ".." in name:
+        raise ExperimentError(
+            f"name: {name[:64]!r} is not a plain name; use letters, digits, '_', '-' and '.' "
+            "(up to 64, starting with a letter or digit)"
+        )
+    return name
+
+
 def _points(t: Table) -> Array:
     s = t.table("scene")
     raw = s.get("points", list)
@@ -104,6 +127,9 @@ def _points(t: Table) -> Array:
         raise ExperimentError("scene.points: expected three or more [x, y, z] points (m)")
     if not np.isfinite(P).all():
         raise ExperimentError("scene.points: expected finite coordinates (m)")
+    gaps = np.linalg.norm(P[:, None] - P[None], axis=-1)[np.triu_indices(len(P), 1)]
+    if gaps.min() < 1e-6:
+        raise ExperimentError("scene.points: two points coincide; every point must be distinct")
     normal = np.cross(P[1] - P[0], P[2] - P[0])
     if np.linalg.norm(normal) < 1e-9 * max(1.0, np.linalg.norm(P[1] - P[0]) ** 2):
         raise ExperimentError(
@@ -157,8 +183,12 @@ def _check_view(exp: Experiment) -> None:
                 f"{what} pose: point(s) {', '.join(map(str, behind))} behind the camera; "
                 "choose a pose that looks at the target"
             )
-        if np.linalg.norm(P_c, axis=-1).min() < 1e-6:
-            raise ExperimentError(f"{what} pose: the camera centre is on a point; move it")
+        normal = np.cross(P_c[1] - P_c[0], P_c[2] - P_c[0])
+        if abs(normal @ P_c[0]) < 1e-9 * np.linalg.norm(normal) * max(1.0, abs(P_c).max()):
+            raise ExperimentError(
+                f"{what} pose: the camera centre lies in the plane of the points, where the "
+                "features are undefined; move it off the plane"
+            )
 
 
 def parse(data: dict[str, Any], source: str = "") -> Experiment:
@@ -169,11 +199,11 @@ def parse(data: dict[str, Any], source: str = "") -> Experiment:
     cdMo = Pose.read(t, "desired")
     control = Control.read(t)
     exp = Experiment(
-        name=t.get("name", str),
-        title=t.get("title", str),
+        name=_name(t),
+        title=t.text("title"),
         platform=t.data["platform"],
         features=_features(t, points, cdMo, control.pair),
-        seed=t.count("seed", 0, minimum=0),
+        seed=t.count("seed", 0, minimum=0, maximum=2**63 - 1),
         paper=Paper.read(t),
         camera=read_camera(t),
         points=points,
@@ -189,18 +219,30 @@ def parse(data: dict[str, Any], source: str = "") -> Experiment:
         raise ExperimentError("faults.blob needs rendered images: use it in a robot experiment")
     _check_indices(exp)
     _check_view(exp)
+    platform.check(exp)
     t.done()
     return exp
+
+
+MAX_FILE_BYTES = 1 << 20
+"""An experiment file is a page of TOML: a larger one is refused before it is parsed."""
 
 
 def load(path: Path) -> Experiment:
     """Read and parse one experiment file."""
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ExperimentError(
+                f"{path}: larger than {MAX_FILE_BYTES >> 10} KiB; an experiment file is a page "
+                "of TOML"
+            )
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ExperimentError(f"no such experiment file: {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    except RecursionError:
+        raise ExperimentError(f"{path}: tables or arrays nested too deeply") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ExperimentError(f"{path}: cannot read the file ({exc})") from None
     try:

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from replicate.cameras import CameraModel
-from replicate.config import ExperimentError, Table
+from replicate.config import Table
 from replicate.geometry import Array
 from replicate.platforms.base import Observation
 from replicate.sensing import LostFeature, Measurement
@@ -31,6 +31,8 @@ from replicate.sensing import LostFeature, Measurement
 if TYPE_CHECKING:
     from replicate.sensing import Sensor
 
+MAX_NOISE_PX = 100.0  # pixel noise sigma: beyond it no dot can be tracked
+MAX_PIXEL = 1e5  # a blob's pixel coordinates and radius
 SUBPIXEL_BITS = 4  # cv2.circle's fixed-point shift: 1/16 px
 
 
@@ -70,17 +72,19 @@ class Faults:
     def read(t: Table) -> Faults:
         """Faults from the optional [faults] table (none when absent)."""
         f = t.table("faults", {})
-        noise = f.get("pixel_noise_px", float, 0.0)
-        if noise < 0:
-            raise ExperimentError("faults.pixel_noise_px must be >= 0")
+        noise = f.number("pixel_noise_px", 0.0, MAX_NOISE_PX, 0.0)
         hide = blob = None
         if "hide" in f.data:
             h = f.table("hide")
-            hide = Hide(*_window(h), point=h.count("point", minimum=0))
+            hide = Hide(*_window(h), point=h.count("point", minimum=0, maximum=999))
             h.done()
         if "blob" in f.data:
             b = f.table("blob")
-            blob = Blob(*_window(b), pixel=b.vector("pixel", 2), radius_px=b.positive("radius_px"))
+            blob = Blob(
+                *_window(b),
+                pixel=b.vector("pixel", 2, high=MAX_PIXEL),
+                radius_px=b.positive("radius_px", MAX_PIXEL),
+            )
             b.done()
         f.done()
         return Faults(noise, hide, blob)

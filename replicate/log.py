@@ -9,6 +9,7 @@ message is written to it. Message times are simulated time in nanoseconds.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -109,8 +110,24 @@ class RunDescription:
 
 
 def encode(payload: dict[str, Any]) -> bytes:
-    """Compact, deterministic JSON (floats as Python's shortest round-trip repr)."""
-    return json.dumps(payload, separators=(",", ":"), allow_nan=True).encode()
+    """Compact, deterministic JSON (floats as Python's shortest round-trip repr), strict:
+    a non-finite number is written as null (strict readers, Foxglove's among them, reject
+    NaN and Infinity tokens)."""
+    try:
+        return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError:  # a NaN or an infinity somewhere: the rare slow path
+        return json.dumps(_finite(payload), separators=(",", ":"), allow_nan=False).encode()
+
+
+def _finite(x: Any) -> Any:
+    """``x`` with every non-finite float replaced by None."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
 
 
 class Recorder:

@@ -106,10 +106,13 @@ def servo(
     while True:
         status: Status | None = None
         v, saturated, meas, m = np.zeros(6), False, None, None
-        try:
-            meas = sensor.measure(obs)
-        except LostFeature as exc:
-            status, why = Status.LOST_FEATURE, str(exc)
+        if not np.isfinite(obs.cdMc).all():  # the simulation itself broke down
+            status, why = Status.DIVERGED, "the camera pose is not finite"
+        else:
+            try:
+                meas = sensor.measure(obs)
+            except LostFeature as exc:
+                status, why = Status.LOST_FEATURE, str(exc)
         if meas is not None:
             m = _measured(law, meas, obs)
             e_norm = m.e_norm
@@ -123,7 +126,13 @@ def servo(
             status, why = Status.INTERRUPTED, cause
         if status is None:
             v, saturated = saturate(law.velocity(m.Lhat, m.e), control.max_v, control.max_w)
-            if k >= stop.max_steps:
+            if not np.isfinite(v).all():
+                status, why, v = (
+                    Status.DIVERGED,
+                    "the commanded velocity is not finite",
+                    np.zeros(6),
+                )
+            elif k >= stop.max_steps:
                 status, why = Status.MAX_STEPS, f"{stop.max_steps} steps without converging"
                 v = np.zeros(6)
         translation, rotation = pose_error(obs.cdMc)

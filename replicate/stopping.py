@@ -36,6 +36,10 @@ runs ``rows`` (a mask); asked only for runs still going, so a batch may bound it
 before computing it."""
 
 
+MAX_STEPS = 1_000_000  # a run's steps: bounds its time and its log
+MAX_COND = 1e16  # condition-number bounds: beyond 1/eps every matrix is singular
+
+
 @dataclass(frozen=True)
 class Stop:
     """The [stop] section of an experiment file."""
@@ -51,8 +55,9 @@ class Stop:
     def read(t: Table) -> Stop:
         s = t.table("stop")
         stop = Stop(
-            s.positive("tolerance"), s.count("max_steps"), s.positive("divergence"),
-            s.positive("singular_cond"), s.get("in_image", bool), s.positive("max_cond_Lv", None),
+            s.positive("tolerance"), s.count("max_steps", maximum=MAX_STEPS),
+            s.positive("divergence"), s.positive("singular_cond", MAX_COND),
+            s.flag("in_image"), s.positive("max_cond_Lv", MAX_COND, None),
         )  # fmt: skip
         s.done()
         return stop

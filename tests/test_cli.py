@@ -46,8 +46,8 @@ BAD_FILES = {
     "malformed": ("gain = = 1", "not valid TOML"),
     "incomplete": (A1.replace("dt = 0.01  # control period (s)\n", ""), "missing key 'dt'"),
     "unknown key": (edited("gain = 1.0", "gain = 1.0\ngian = 2.0"), "unknown key 'gian'"),
-    "negative gain": (edited("gain = 1.0", "gain = -1.0"), "gain must be positive"),
-    "negative dt": (edited("dt = 0.01", "dt = -0.01"), "dt must be positive"),
+    "negative gain": (edited("gain = 1.0", "gain = -1.0"), "control.gain must be in (0, 1000]"),
+    "negative dt": (edited("dt = 0.01", "dt = -0.01"), "control.dt must be in (0, 10]"),
     "two points": (edited("[0.0, 0.5, 0.3], ", ""), "three or more"),
     "four points for s_sp": (
         edited("[0.0, 0.5, 0.3], ", "[0.0, 0.5, 0.3], [0.1, 0.1, 0.3], "),

@@ -20,6 +20,10 @@ from numpy.typing import ArrayLike
 from replicate.config import Table
 from replicate.geometry import Array
 
+MAX_PIXELS = 4096  # image width and height (px): a 16-megapixel image at most
+MAX_FOCAL_PX = 1e5  # focal lengths and principal point (px)
+MAX_XI = 10.0  # the unified model's mirror parameter (the paper's fish-eye: 1.71)
+
 
 @dataclass(frozen=True)
 class CameraModel:
@@ -105,14 +109,15 @@ class CameraModel:
 
 def intrinsics(c: Table, xi_m: float) -> CameraModel:
     """The camera of a [camera] table's fu, fv, u0, v0, width, height, with ``xi_m``."""
-    width, height = c.count("width"), c.count("height")
+    width, height = c.count("width", maximum=MAX_PIXELS), c.count("height", maximum=MAX_PIXELS)
     return CameraModel(
-        c.positive("fu"), c.positive("fv"), c.get("u0", float), c.get("v0", float),
+        c.positive("fu", MAX_FOCAL_PX), c.positive("fv", MAX_FOCAL_PX),
+        c.number("u0", -MAX_FOCAL_PX, MAX_FOCAL_PX), c.number("v0", -MAX_FOCAL_PX, MAX_FOCAL_PX),
         width, height, xi_m,
     )  # fmt: skip
 
 
 def read(c: Table) -> CameraModel:
     """``model = "unified"``: the intrinsics and the mirror parameter ``xi_m`` > 0."""
-    xi_m = c.positive("xi_m")
+    xi_m = c.positive("xi_m", MAX_XI)
     return intrinsics(c, xi_m)

@@ -58,14 +58,8 @@ class Arm:
 
     def __init__(self, exp: Experiment, renderer: Renderer) -> None:
         config: ArmConfig = exp.platform_config
-        substeps = exp.control.dt / config.physics_dt
-        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ExperimentError(
-                "control.dt must be a whole multiple of arm.physics_dt "
-                f"({exp.control.dt} / {config.physics_dt} = {substeps:.4g})"
-            )
+        self.substeps = round(exp.control.dt / config.physics_dt)  # whole: ArmKind.check
         self.config, self.renderer, self.dt = config, renderer, exp.control.dt
-        self.substeps = round(substeps)
         self.oP = exp.points
         self.fMo = config.fMo.M
         self.fMcd = self.fMo @ inverse(exp.cdMo.M)

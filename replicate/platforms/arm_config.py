@@ -10,7 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from replicate.config import Pose, Table
+import numpy as np
+
+from replicate.config import ExperimentError, Pose, Table
 from replicate.geometry import Array
 from replicate.robots import ROBOTS
 
@@ -19,6 +21,9 @@ if TYPE_CHECKING:
     from replicate.platforms.base import Built
 
 ARM_MODES = ("dynamic", "kinematic")
+MAX_SUPERSAMPLING = 8
+MAX_RENDERED_PX = 8192  # the supersampled image's width and height
+MAX_SUBSTEPS = 1000  # physics steps per control period
 RENDERERS = ("auto", "gl", "tiny")
 """vision.renderer: OpenGL where an EGL context can be made ("auto"), or forced."""
 
@@ -49,7 +54,7 @@ class ArmConfig:
         arm = t.table("arm")
         hand_eye = t.table("hand_eye")
         vision = t.table("vision")
-        physics_dt = arm.positive("physics_dt")
+        physics_dt = arm.positive("physics_dt", 1.0)
         robot = arm.choice("robot", ROBOTS.names(), "viper850")
         n_joints = len(ROBOTS[robot].joint_names)
         config = ArmConfig(
@@ -57,17 +62,17 @@ class ArmConfig:
             fMo=Pose.read(arm, "fMo"),
             mode=arm.choice("mode", ARM_MODES),
             physics_dt=physics_dt,
-            q_seed=arm.vector("q_seed", n_joints, None),
+            q_seed=arm.vector("q_seed", n_joints, None, high=4 * np.pi),
             true_eMc=Pose.read(hand_eye, "true"),
             believed_eMc=Pose.read(hand_eye, "believed"),
             renderer=vision.choice("renderer", RENDERERS, "auto"),
-            supersampling=vision.count("supersampling"),
+            supersampling=vision.count("supersampling", maximum=MAX_SUPERSAMPLING),
             image_every=vision.count("image_every", minimum=0),
-            gate_px=vision.positive("gate_px"),
-            min_area_px=vision.positive("min_area_px"),
-            max_area_px=vision.positive("max_area_px"),
+            gate_px=vision.positive("gate_px", 1e4),
+            min_area_px=vision.positive("min_area_px", 1e8),
+            max_area_px=vision.positive("max_area_px", 1e8),
             max_missing_frames=vision.count("max_missing_frames", 0, minimum=0),
-            joint_margin_deg=arm.positive("joint_margin_deg", 2.0),
+            joint_margin_deg=arm.positive("joint_margin_deg", 90.0, 2.0),
         )
         for table in (arm, hand_eye, vision):
             table.done()
@@ -82,6 +87,23 @@ class ArmKind:
 
     def read(self, t: Table) -> ArmConfig:
         return ArmConfig.read(t)
+
+    def check(self, exp: Experiment) -> None:
+        """What spans sections: a whole number of physics steps per control period, at
+        most MAX_SUBSTEPS of them, and a supersampled image of at most MAX_RENDERED_PX."""
+        config: ArmConfig = exp.platform_config
+        substeps = exp.control.dt / config.physics_dt
+        if abs(substeps - round(substeps)) > 1e-9 or not 1 <= round(substeps) <= MAX_SUBSTEPS:
+            raise ExperimentError(
+                f"control.dt must be a whole multiple (1 to {MAX_SUBSTEPS}) of arm.physics_dt "
+                f"({exp.control.dt} / {config.physics_dt} = {substeps:.4g})"
+            )
+        size = max(exp.camera.width, exp.camera.height) * config.supersampling
+        if size > MAX_RENDERED_PX:
+            raise ExperimentError(
+                f"vision.supersampling: the rendered image would be {size} px wide, more than "
+                f"{MAX_RENDERED_PX}; lower the supersampling or the image size"
+            )
 
     def build(self, exp: Experiment) -> Built:
         from replicate.platforms.arm import build

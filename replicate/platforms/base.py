@@ -76,6 +76,11 @@ class PlatformKind(Protocol):
         """The platform's configuration from its own sections (None if it has none)."""
         ...
 
+    def check(self, exp: Experiment) -> None:
+        """ExperimentError (one line) for what spans its sections and others (the control
+        period against its physics step), before anything runs."""
+        ...
+
     def build(self, exp: Experiment) -> Built:
         """The platform, sensor and desired measurement of a run of ``exp``; an
         ExperimentError (one line) when the experiment cannot run on it."""

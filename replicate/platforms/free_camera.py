@@ -56,6 +56,9 @@ class FreeCameraKind:
     def read(self, t: Table) -> None:
         return None
 
+    def check(self, exp: Experiment) -> None:
+        """Nothing spans sections here."""
+
     def build(self, exp: Experiment) -> Built:
         platform = FreeCamera(exp.points, exp.cdMo.M, exp.cdMc.M, exp.control.dt)
         sensor = ExactSensor(exp.camera, require_in_image=exp.stop.in_image)
