@@ -51,7 +51,9 @@ class Table:
     def _name(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def _record(self, key: str, kind: str, bounds: str, default: Any) -> None:
+    def note(self, key: str, kind: str, bounds: str, default: Any = _REQUIRED) -> None:
+        """Record ``key``'s type, range and default in ``ranges`` (the readers' methods do;
+        a reader that checks a value itself says so here)."""
         shown = (
             "required" if default is _REQUIRED else ("none" if default is None else repr(default))
         )
@@ -87,7 +89,7 @@ class Table:
         """A number in [low, high], or (low, high] with ``above``; an absent optional key
         gives its default as it is (None: no bound)."""
         opening = "(" if above else "["
-        self._record(key, "number", f"{opening}{low:g}, {high:g}]", default)
+        self.note(key, "number", f"{opening}{low:g}, {high:g}]", default)
         value = self.get(key, float, default)
         if key in self.data and not ((value > low if above else value >= low) and value <= high):
             raise ExperimentError(
@@ -103,7 +105,7 @@ class Table:
         self, key: str, default: Any = _REQUIRED, minimum: int = 1, maximum: int = MAX_COUNT
     ) -> int:
         """An integer in [minimum, maximum]."""
-        self._record(key, "integer", f"[{minimum}, {maximum}]", default)
+        self.note(key, "integer", f"[{minimum}, {maximum}]", default)
         value = self.get(key, int, default)
         if not minimum <= value <= maximum:
             raise ExperimentError(
@@ -112,12 +114,12 @@ class Table:
         return value
 
     def flag(self, key: str, default: Any = _REQUIRED) -> bool:
-        self._record(key, "boolean", "true, false", default)
+        self.note(key, "boolean", "true, false", default)
         return self.get(key, bool, default)
 
     def text(self, key: str, default: Any = _REQUIRED, max_length: int = 200) -> str:
         """A string of at most ``max_length`` characters, on one line."""
-        self._record(key, "string", f"one line, <= {max_length} characters", default)
+        self.note(key, "string", f"one line, <= {max_length} characters", default)
         value = self.get(key, str, default)
         if len(value) > max_length or "\n" in value or "\r" in value:
             raise ExperimentError(
@@ -126,7 +128,7 @@ class Table:
         return value
 
     def choice(self, key: str, options: tuple[str, ...], default: Any = _REQUIRED) -> str:
-        self._record(key, "choice", ", ".join(options), default)
+        self.note(key, "choice", ", ".join(options), default)
         value = self.get(key, str, default)
         if value not in options:
             raise ExperimentError(
@@ -141,7 +143,7 @@ class Table:
         """A list of ``n`` numbers (1 to 1000 when n is None), each within +-high; an
         absent key with a None default gives None."""
         size = "1..1000" if n is None else str(n)
-        self._record(key, f"list of {size} numbers", f"[{-high:g}, {high:g}]", default)
+        self.note(key, f"list of {size} numbers", f"[{-high:g}, {high:g}]", default)
         value = self.get(key, list, default)
         if value is None:
             return None

@@ -57,6 +57,7 @@ class Control:
         scale = c.vector("depth_scale", None, None, high=MAX_DEPTH_SCALE)
         if scale is not None and (scale <= 0).any():
             raise ExperimentError("control.depth_scale: the factors a_i must be positive")
+        c.note("pair", "list of 2 integers", "distinct point indices", [0, 1])
         pair = c.get("pair", list, [0, 1])
         if (
             len(pair) != 2

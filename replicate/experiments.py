@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from replicate.cameras import CameraModel, read_camera
-from replicate.config import ExperimentError, Pose, Table
+from replicate.config import LIMIT, ExperimentError, Pose, Table
 from replicate.control import Control
 from replicate.faults import Faults
 from replicate.features import FEATURE_SETS
@@ -44,6 +44,7 @@ class Paper:
     @staticmethod
     def read(t: Table) -> Paper:
         p = t.table("paper")
+        p.note("claims", "table", "feature set -> list of claim names", "{}")
         claims = p.get("claims", dict, {})
         if not all(
             isinstance(v, list) and all(isinstance(c, str) and len(c) <= 100 for c in v)
@@ -111,6 +112,7 @@ def _name(t: Table) -> str:
 
 def _points(t: Table) -> Array:
     s = t.table("scene")
+    s.note("points", "list of [x, y, z]", ">= 3 points, finite, within +-1e6 m")
     raw = s.get("points", list)
     try:
         P = np.array(raw, dtype=float)
@@ -125,8 +127,8 @@ def _points(t: Table) -> Array:
         )
     ):
         raise ExperimentError("scene.points: expected three or more [x, y, z] points (m)")
-    if not np.isfinite(P).all():
-        raise ExperimentError("scene.points: expected finite coordinates (m)")
+    if not (np.isfinite(P).all() and np.abs(P).max() <= LIMIT):
+        raise ExperimentError(f"scene.points: expected finite coordinates within +-{LIMIT:g} m")
     gaps = np.linalg.norm(P[:, None] - P[None], axis=-1)[np.triu_indices(len(P), 1)]
     if gaps.min() < 1e-6:
         raise ExperimentError("scene.points: two points coincide; every point must be distinct")
@@ -143,6 +145,7 @@ def _points(t: Table) -> Array:
 def _features(t: Table, points: Array, cdMo: Pose, pair: tuple[int, int]) -> tuple[str, ...]:
     """The file's feature sets, each built once at the desired pose to check that it takes
     these points (s_sp needs exactly three)."""
+    t.note("features", "list of names", ", ".join(FEATURE_SETS.names()))
     names = t.get("features", list)
     if not names or any(not isinstance(f, str) or f not in FEATURE_SETS for f in names):
         raise ExperimentError(
@@ -191,9 +194,12 @@ def _check_view(exp: Experiment) -> None:
             )
 
 
-def parse(data: dict[str, Any], source: str = "") -> Experiment:
-    """An Experiment from the contents of a TOML file."""
-    t = Table(data, "")
+def parse(
+    data: dict[str, Any], source: str = "", ranges: dict[str, tuple[str, str, str]] | None = None
+) -> Experiment:
+    """An Experiment from the contents of a TOML file; ``ranges``, where given, receives the
+    type, range and default of every key read (``config.Table``)."""
+    t = Table(data, "", ranges)
     platform = PLATFORMS[t.choice("platform", PLATFORMS.names())]
     points = _points(t)
     cdMo = Pose.read(t, "desired")

@@ -62,7 +62,7 @@ class ArmConfig:
             fMo=Pose.read(arm, "fMo"),
             mode=arm.choice("mode", ARM_MODES),
             physics_dt=physics_dt,
-            q_seed=arm.vector("q_seed", n_joints, None, high=4 * np.pi),
+            q_seed=arm.vector("q_seed", n_joints, None, high=4 * np.pi),  # n: the robot's
             true_eMc=Pose.read(hand_eye, "true"),
             believed_eMc=Pose.read(hand_eye, "believed"),
             renderer=vision.choice("renderer", RENDERERS, "auto"),
