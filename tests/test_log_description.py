@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from synthetic import CAMERA, older, perspective, synthetic_log, unit_vectors
+from synthetic import CAMERA, DESCRIPTION_KEYS, older, perspective, synthetic_log, unit_vectors
 
 from replicate.analysis import analyze, load_log, plots, table
 from replicate.analysis.load import read_messages
@@ -138,5 +138,5 @@ def test_a_shipped_log_reads_the_same_without_its_description(shipped_runs, tmp_
         table([old]).drop(columns="log"), table([new]).drop(columns="log")
     )
     # the features key alone, as the logs before the labels had it
-    kept = load_log(older(log, tmp_path / "kept.mcap", drop=("labels", "n_points", "camera")))
+    kept = load_log(older(log, tmp_path / "kept.mcap", drop=DESCRIPTION_KEYS[1:]))
     assert kept.description == new.description
