@@ -20,6 +20,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -46,9 +47,9 @@ def timed(timings: Timings, part: str, fn: Callable[..., Any]) -> Callable[..., 
     return wrapper
 
 
-def measure(name: str, steps: int, renderer: str) -> tuple[Timings, float, int]:
-    """The timings of each part, the loop's wall time and its step count, over ``steps``
-    steps of experiment ``name`` rendered by ``renderer``."""
+def measure(name: str, steps: int, renderer: str) -> tuple[Timings, float, int, str]:
+    """The timings of each part, the loop's wall time, its step count and its status, over
+    at most ``steps`` steps of experiment ``name`` rendered by ``renderer``."""
     exp = resolve(name)
     exp = replace(
         exp,
@@ -58,8 +59,10 @@ def measure(name: str, steps: int, renderer: str) -> tuple[Timings, float, int]:
     features = exp.features[0]
     setup = build(exp, features)
     timings: Timings = defaultdict(list)
-    renderer = setup.platform.renderer
-    renderer.render = timed(timings, "render", renderer.render)
+    renderer = setup.platform.renderer  # timed from outside: its own calls stay untimed
+    setup.platform.renderer = SimpleNamespace(
+        camera=renderer.camera, render=timed(timings, "render", renderer.render)
+    )
     setup.sensor.measure = timed(timings, "detection", setup.sensor.measure)
     law = setup.law
     object.__setattr__(law, "Lhat", timed(timings, "control", law.Lhat))
@@ -74,7 +77,7 @@ def measure(name: str, steps: int, renderer: str) -> tuple[Timings, float, int]:
         summary = servo(setup.platform, setup.sensor, law, exp.stop, exp.control, rec)
         total = time.perf_counter() - start
     setup.platform.close()
-    return timings, total, summary.steps + 1
+    return timings, total, summary.steps + 1, summary.status
 
 
 def main() -> None:
@@ -95,13 +98,13 @@ def main() -> None:
     for name in args.experiments:
         camera = resolve(name).camera.kind
         for renderer in renderers:
-            timings, total, steps = measure(name, args.steps, renderer)
+            timings, total, steps, status = measure(name, args.steps, renderer)
             parts = [1e3 * float(np.sum(timings[p])) / steps for p in PARTS]
             ms = 1e3 * total / steps
             print(
                 f"{name:10s} {camera:12s} {renderer:8s} "
                 + " ".join(f"{x:9.2f}" for x in [*parts, ms])
-                + f" {1e3 / ms:8.1f}"
+                + f" {1e3 / ms:8.1f}   {steps} steps, {status}"
             )
 
 

@@ -20,7 +20,13 @@ from replicate.rendering import (
     PerspectiveRenderer,
     load_target,
 )
-from replicate.rendering.perspective import projection_matrix, view_matrix
+from replicate.rendering.perspective import (
+    merged_boxes,
+    projection_matrix,
+    seen_windows,
+    view_matrix,
+)
+from replicate.rendering.scene import scene_of, triangles
 from replicate.vision import detect_dots
 
 wMo = pose([0.4, -0.2, 0.1], [0.0, 0.0, 0.35])  # the target away from the world origin
@@ -212,3 +218,62 @@ def test_the_target_loads_in_a_second_urdf_parser(client):
     body = p.getBodyUniqueId(0, physicsClientId=client)  # the fixture's only body
     assert p.getNumJoints(body, physicsClientId=client) == 0
     assert len(p.getVisualShapeData(body, physicsClientId=client)) == 5
+
+
+def test_a_window_of_the_image_is_that_part_of_it(client):
+    """TinyRenderer's window: the camera cropped to it renders that part of the image."""
+    wMc = wMo @ pose([0.02, -0.03, 0.6], [np.pi, 0.1, 0.2])
+    renderer = PerspectiveRenderer(PERSPECTIVE)
+    whole = renderer.render(client, wMc).astype(int)
+    part = renderer.render(client, wMc, (200, 150, 300, 180)).astype(int)
+    assert part.shape == (180, 300)
+    assert np.count_nonzero(part - whole[150:330, 200:500]) <= 2
+
+
+def box_corners(centre: list[float], half: float) -> np.ndarray:
+    """The 8 corners (1, 8, 3) of a cube, camera frame."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return (np.asarray(centre) + half * signs)[None]
+
+
+def test_seen_windows_bound_what_the_camera_sees():
+    camera, near, far = PERSPECTIVE, 0.05, 5.0
+    cube = box_corners([0.0, 0.0, 1.0], 0.05)  # 0.1 m at 1 m: about 60 px about (320, 240)
+    ((x, y, w, h),) = seen_windows(camera, cube, near, far)
+    uv = camera.project(cube[0])
+    assert x <= uv[:, 0].min() + 0.5 and x + w >= uv[:, 0].max() + 0.5
+    assert y <= uv[:, 1].min() + 0.5 and y + h >= uv[:, 1].max() + 0.5
+    assert w < 70 and h < 70
+    behind, aside = box_corners([0, 0, -1.0], 0.05), box_corners([3.0, 0, 1.0], 0.05)
+    assert seen_windows(camera, np.concatenate([behind, aside]), near, far) == []
+    crossing = box_corners([0.0, 0.0, 0.05], 0.02)  # across the near plane
+    assert seen_windows(camera, crossing, near, far) == [(0, 0, 640, 480)]
+    apart = np.concatenate([cube, box_corners([-0.3, 0.0, 1.0], 0.05)])
+    assert len(seen_windows(camera, apart, near, far)) == 2
+    overlapping = np.concatenate([cube, box_corners([0.08, 0.0, 1.0], 0.05)])
+    assert len(seen_windows(camera, overlapping, near, far)) == 1
+
+
+def test_merged_boxes_overlap_no_more():
+    boxes = [(0, 0, 10, 10), (20, 0, 30, 10), (8, 8, 22, 12), (50, 50, 60, 60)]
+    assert merged_boxes(boxes) == [(0, 0, 30, 12), (50, 50, 60, 60)]
+
+
+def test_scene_reads_pybullets_shapes(client):
+    """The target as pybullet has it: the plate's box and the four disc meshes, in frame o."""
+    scene = scene_of(client)
+    assert len(scene.shapes) == 5
+    plate, *discs = scene.shapes
+    assert plate.geometry[0] == p.GEOM_BOX
+    np.testing.assert_allclose(plate.geometry[1], [0.35, 0.35, 0.005])
+    np.testing.assert_allclose(scene.poses(client)[0], wMo @ pose([0, 0, -0.0025], [0, 0, 0]))
+    np.testing.assert_allclose(
+        scene.corners_w(client)[0].max(axis=0) - scene.corners_w(client)[0].min(axis=0),
+        np.abs(wMo[:3, :3]) @ [0.35, 0.35, 0.005],
+    )
+    for disc, centre in zip(discs, DISC_CENTRES_O, strict=True):
+        positions, normals = triangles(disc.geometry)
+        assert positions.shape == normals.shape == (3 * 256, 3)
+        np.testing.assert_allclose(np.linalg.norm(positions[:, :2], axis=1).max(), DISC_RADIUS)
+        np.testing.assert_allclose(np.abs(normals[:, 2]), 1.0)
+        np.testing.assert_allclose(disc.lMv[:3, 3], centre)

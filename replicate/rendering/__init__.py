@@ -46,13 +46,15 @@ class Renderer(Protocol):
 RENDERERS = ("auto", "gl", "tiny")
 """The renderers by name: OpenGL through EGL (``gl``), pybullet's TinyRenderer (``tiny``), or
 OpenGL when an EGL context can be created and TinyRenderer otherwise (``auto``; setting the
-environment variable REPLICATE_NO_GL to a non-empty value makes it choose TinyRenderer)."""
+environment variable REPLICATE_NO_GL to a non-empty value makes it choose TinyRenderer, as
+on a machine without EGL; ``gl`` asked for by name is not affected)."""
 
 
 def renderer_for(camera: CameraModel, supersampling: int = 2, kind: str = "auto") -> Renderer:
     """The renderer of a camera: perspective when ``xi_m = 0``, else the cube-map fish-eye
     (its faces drawn by the same renderer), drawn by the renderer ``kind`` (``RENDERERS``).
-    ``auto`` without OpenGL says why on stderr, in one line, once per process."""
+    ``auto`` without OpenGL says why on stderr, in one line, once per process; ``gl`` without
+    it raises RuntimeError, with the reason and the packages that enable it."""
     if kind not in RENDERERS:
         raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, not {kind!r}")
     if kind == "auto":
@@ -80,13 +82,9 @@ def _no_gl() -> bool:
 
 @cache
 def _notice(reason: str) -> None:
-    from replicate.rendering.gl import EGL_PACKAGES
+    from replicate.rendering.gl import ENABLE
 
-    print(
-        f"replicate: rendering with TinyRenderer (slower): {reason}; OpenGL needs EGL "
-        f"(Debian: apt install {' '.join(EGL_PACKAGES)})",
-        file=sys.stderr,
-    )
+    print(f"replicate: rendering with TinyRenderer (slower): {reason}; {ENABLE}", file=sys.stderr)
 
 
 def load_target(client: int, wMo: ArrayLike | None = None) -> int:

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from replicate.bullet import silenced
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
 from replicate.rendering.perspective import (
@@ -57,6 +58,9 @@ from replicate.rendering.scene import Geometry, scene_of, triangles
 EGL_PACKAGES = ("libegl1", "libgl1", "libgl1-mesa-dri")
 """The Debian packages that give an EGL context on a CPU (Mesa's llvmpipe): libEGL and
 libGL (glvnd; libegl1 brings Mesa's EGL vendor, libegl-mesa0) and the llvmpipe driver."""
+
+ENABLE = f"OpenGL needs EGL (Debian: apt install {' '.join(EGL_PACKAGES)})"
+"""How to enable the OpenGL renderer, for messages."""
 
 MAX_SAMPLES = 4
 """The most MSAA samples asked for: llvmpipe's limit."""
@@ -120,10 +124,12 @@ void main() {
 
 @cache
 def _context_of(pid: int) -> Any:
-    """The OpenGL context of process ``pid`` (its first call; a fork calls again)."""
+    """The OpenGL context of process ``pid`` (its first call; a fork calls again). Mesa's
+    own warnings on a failed start (written to fd 2) are silenced: the caller says why."""
     import moderngl
 
-    return moderngl.create_context(standalone=True, backend="egl", require=330)
+    with silenced():
+        return moderngl.create_context(standalone=True, backend="egl", require=330)
 
 
 def context() -> Any:
@@ -135,6 +141,12 @@ def unavailable() -> str | None:
     """Why no EGL context can be created here, in a few words; None when one can."""
     if os.environ.get("REPLICATE_NO_GL"):
         return "REPLICATE_NO_GL is set"
+    return _reason(os.getpid())
+
+
+@cache
+def _reason(pid: int) -> str | None:
+    """Why process ``pid`` has no EGL context (tried once), or None."""
     try:
         import moderngl  # noqa: F401
     except ImportError as exc:
@@ -144,7 +156,7 @@ def unavailable() -> str | None:
         return "no " + " or ".join(f"lib{lib}.so.1" for lib in missing) + " found"
     try:
         context()
-    except Exception as exc:  # EGL reports failure as a plain Exception
+    except Exception as exc:  # glcontext reports EGL's failures as plain Exceptions
         return f"no EGL context ({str(exc).strip().splitlines()[0]})"
     return None
 
@@ -213,6 +225,9 @@ class GLRenderer:
             raise ValueError(f"GLRenderer: samples must be 1 to {MAX_SAMPLES}")
         if not 0 < near < far:
             raise ValueError("GLRenderer: need 0 < near < far")
+        reason = _reason(os.getpid())
+        if reason is not None:
+            raise RuntimeError(f"GLRenderer: {reason}; {ENABLE}")
         self.camera, self.supersampling, self.samples = camera, supersampling, samples
         self.near, self.far = near, far
         self.ctx = context()

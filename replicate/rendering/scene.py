@@ -22,7 +22,6 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from replicate.bullet import p
 from replicate.geometry import Array
@@ -58,7 +57,7 @@ class VisualShape:
 def _matrix(position: tuple[float, ...], quaternion: tuple[float, ...]) -> Array:
     """aMb from b's origin in a and the quaternion (x, y, z, w) of aRb."""
     M = np.eye(4)
-    M[:3, :3] = Rotation.from_quat(quaternion).as_matrix()
+    M[:3, :3] = np.reshape(p.getMatrixFromQuaternion(quaternion), (3, 3))
     M[:3, 3] = position
     return M
 
