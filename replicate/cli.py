@@ -27,6 +27,7 @@ from replicate.experiments import (
     robots_shipped,
 )
 from replicate.features import FEATURE_SETS
+from replicate.log import check_output
 from replicate.platforms import PLATFORMS
 from replicate.platforms.arm_config import RENDERERS
 from replicate.runner import run
@@ -59,27 +60,6 @@ def log_path(out: Path | None, name: str, features: str, several: bool) -> Path:
     if out is None:
         return Path("logs") / f"{name}-{features}.mcap"
     return out.with_stem(f"{out.stem}-{features}") if several else out
-
-
-def check_writable(path: Path) -> None:
-    """Refuses, before any run and without creating anything, a log path that cannot be
-    written: an existing directory or read-only file, or a parent that is a file or not
-    writable."""
-    problem = None
-    if path.is_dir():
-        problem = "it is a directory"
-    elif path.exists():
-        problem = None if os.access(path, os.W_OK) else "the file is read-only"
-    else:
-        parent = path.parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            problem = f"{parent} is not a directory"
-        elif not os.access(parent, os.W_OK | os.X_OK):
-            problem = f"{parent} is not writable"
-    if problem:
-        raise UsageError(f"cannot write the log {path}: {problem}; choose another --out")
 
 
 class Interrupts:
@@ -118,7 +98,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sets = (args.features,) if args.features else exp.features
     paths = [log_path(args.out, exp.name, features, len(sets) > 1) for features in sets]
     for path in paths:
-        check_writable(path)
+        check_output(path, args.force)
     with Interrupts() as interrupts:
         for features, path in zip(sets, paths, strict=True):
             summary = run(exp, features, path, not args.quiet, interrupts)
@@ -152,6 +132,10 @@ def parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--out", type=Path, help="log file (default logs/<experiment>-<features>.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--force", action="store_true",
+        help="overwrite an existing --out file that is not a log of replicate",
+    )  # fmt: skip
     p.add_argument(
         "--robot", help="run the robot experiment shipped for this robot (panda; default the "
         "Viper 850's in experiments/)",

@@ -8,16 +8,20 @@ message is written to it. Message times are simulated time in nanoseconds.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, BinaryIO
 
+from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from replicate import __version__
+from replicate.errors import UsageError
 
 NUMBER_ARRAY = {"type": "array", "items": {"type": "number"}}
 STEP = {
@@ -130,9 +134,86 @@ def _finite(x: Any) -> Any:
     return x
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+LIBRARY = "fomena-vs-replicator"
+"""The MCAP header's library field of this tool's logs (followed by the version)."""
+
+
+def partial(path: Path) -> Path:
+    """Where a run writes its log until it ends: ``<path>.partial``, renamed onto ``path``
+    once the log is finished (a killed run leaves it there, readable to its last chunk)."""
+    return path.with_name(path.name + ".partial")
+
+
+def is_our_log(path: Path) -> bool:
+    """Whether ``path`` is an MCAP file whose header names this tool."""
+    try:
+        with path.open("rb") as f:
+            if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                return False
+            f.seek(0)
+            return make_reader(f).get_header().library.startswith(LIBRARY)
+    except Exception:  # any unreadable or foreign file: not ours
+        return False
+
+
+def check_output(path: Path, force: bool = False) -> None:
+    """Refuses, before any run and creating nothing, a log path that cannot or must not be
+    written: a directory, an existing file that is not a log of this tool (``force``
+    overwrites it), a read-only file, a parent that is a file or not writable, a name too
+    long for the file system."""
+    try:
+        problem = _problem(path, force)
+    except OSError as exc:  # a name too long, a symbolic-link loop, ...
+        problem = exc.strerror.lower()
+    if problem:
+        raise UsageError(f"cannot write the log {path}: {problem}; choose another --out")
+
+
+def _problem(path: Path, force: bool) -> str | None:
+    """What stops ``path`` being written as a log, or None."""
+    problem = None
+    if path.is_dir():
+        problem = "it is a directory"
+    elif path.exists() or path.is_symlink():
+        if not path.is_file():
+            problem = "it is not a regular file"
+        elif not os.access(path, os.W_OK):
+            problem = "the file is read-only"
+        elif not force and not is_our_log(path):
+            problem = "it exists and is not a log of replicate (add --force to overwrite it)"
+    else:
+        parent = path.parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            problem = f"{parent} is not a directory"
+        elif not os.access(parent, os.W_OK | os.X_OK):
+            problem = f"{parent} is not writable"
+    if problem is None and len(partial(path).name.encode()) > _name_max(path):
+        problem = "its name is too long for the file system"
+    return problem
+
+
+def _name_max(path: Path) -> int:
+    """The longest file name the file system of ``path``'s nearest existing folder takes."""
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
+
+
 class Recorder:
     """Writes one run to an MCAP file. Use as a context manager: the file is finished (its
-    summary and index written) however the run ends."""
+    summary and index written) however the run ends.
+
+    The log is written to ``partial(path)`` under an exclusive lock (a second run writing
+    the same log is refused, not mixed in), then renamed onto ``path`` atomically: ``path``
+    is never a half-written log. OS errors (a full disk, a name too long) are UsageErrors
+    naming the path."""
 
     def __init__(
         self,
@@ -141,11 +222,10 @@ class Recorder:
         description: RunDescription,
         chunk_size: int = 64 * 1024,
     ) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
-        self._file = path.open("wb")
+        self.path, self._partial = path, partial(path)
+        self._file = _locked(self._partial)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"fomena-vs-replicator {__version__}")
+        self._writer.start(profile="", library=f"{LIBRARY} {__version__}")
         self._writer.add_metadata(
             "experiment",
             {
@@ -179,8 +259,14 @@ class Recorder:
 
     def close(self) -> None:
         if not self._file.closed:
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.finish()
+                self._file.flush()
+                os.replace(self._partial, self.path)
+            except OSError as exc:
+                raise UsageError(f"cannot write the log {self.path}: {exc.strerror}") from None
+            finally:
+                self._file.close()
 
     def __enter__(self) -> Recorder:
         return self
@@ -189,3 +275,22 @@ class Recorder:
         self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+
+
+def _locked(path: Path) -> BinaryIO:
+    """``path`` opened for writing, emptied, under an exclusive lock (UsageError if another
+    process holds it, or if it cannot be created)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise UsageError(f"cannot write the log {path}: {exc.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise UsageError(
+            f"another run is writing {path}; wait for it or choose another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    return os.fdopen(fd, "wb")

@@ -3,6 +3,7 @@ faults, and fuzzed experiment files (docs/faults.md lists every case and its tes
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -22,9 +23,11 @@ from replicate.analysis.load import read_messages
 from replicate.experiments import EXPERIMENTS_DIR, ExperimentError, Pose, parse, resolve
 from replicate.faults import Blob, Faults, Hide
 from replicate.geometry import inverse, theta_u, transform_points
+from replicate.log import Recorder, RunDescription, partial
 from replicate.runner import run
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
+DESCRIPTION = RunDescription("sp", ("d01",), 3, (), {"model": "perspective"})
 
 
 def servo_bytes(log: Path) -> list[bytes]:
@@ -45,15 +48,17 @@ def short(name: str, steps: int, **platform) -> object:
 
 
 def start_run(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
-    """A7 s_sp (2316 steps, a few seconds) in a subprocess, once its log has grown."""
+    """A7 s_sp (2316 steps, a few seconds) in a subprocess, once its log (written to
+    ``a7.mcap.partial`` until the run ends) has grown."""
     log = tmp_path / "a7.mcap"
+    writing = partial(log)
     proc = subprocess.Popen(
         [sys.executable, "-m", "replicate.cli", "run", "A7", "--features", "sp", "--quiet",
          "--out", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     deadline = time.monotonic() + 60
-    while not (log.exists() and log.stat().st_size > 200_000):
+    while not (writing.exists() and writing.stat().st_size > 200_000):
         assert proc.poll() is None and time.monotonic() < deadline, "the run ended too soon"
         time.sleep(0.02)
     return proc, log
@@ -79,11 +84,63 @@ def test_sigkill_leaves_a_log_that_loads_up_to_its_last_chunk(tmp_path):
     proc, log = start_run(tmp_path)
     proc.kill()
     proc.communicate(timeout=60)
-    loaded = load_log(log)
+    assert not log.exists()  # never a half-written log at the log's own path
+    loaded = load_log(partial(log))
     assert loaded.truncated and loaded.messages > 100
     k = loaded.frames["/servo"]["k"].to_numpy()
     assert (k == np.arange(len(k))).all()  # every step up to the cut, none missing
     assert loaded.metadata["experiment"]["name"] == "A7"
+
+
+def test_an_existing_file_that_is_not_a_log_is_not_overwritten(tmp_path):
+    precious = tmp_path / "notes.mcap"
+    precious.write_text("not a log")
+    result = replicate("run", "A1", "--features", "sp", "--out", str(precious), cwd=tmp_path)
+    assert_usage_error(result, "is not a log of replicate (add --force")
+    assert precious.read_text() == "not a log"
+    toml = tmp_path / "A1.toml"
+    toml.write_text((EXPERIMENTS_DIR / "A1.toml").read_text())
+    result = replicate("run", str(toml), "--features", "sp", "--out", str(toml), cwd=tmp_path)
+    assert_usage_error(result, "is not a log of replicate")  # not even the experiment file
+    forced = replicate("run", "A1", "--features", "sp", "--out", str(precious), "--force",
+                       "--quiet", cwd=tmp_path)  # fmt: skip
+    assert forced.returncode == 0 and load_log(precious).messages > 0
+    again = replicate("run", "A1", "--features", "sp", "--out", str(precious), "--quiet",
+                      cwd=tmp_path)  # fmt: skip
+    assert again.returncode == 0  # a log of replicate is overwritten without --force
+
+
+def test_a_second_writer_of_the_same_log_is_refused(tmp_path):
+    log = tmp_path / "a1.mcap"
+    with Recorder(log, "{}", DESCRIPTION):
+        result = replicate("run", "A1", "--features", "sp", "--out", str(log), cwd=tmp_path)
+        assert_usage_error(result, "another run is writing")
+    assert load_log(log).messages == 0  # the first writer's log, finished and intact
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [("../../x", "not a plain name"), ("/tmp/abs", "not a plain name"), ("a" * 65, "64")],
+)
+def test_an_experiment_name_cannot_move_its_log(tmp_path, name, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(re.sub(r'^name = ".*"$', f'name = "{name}"', A1, flags=re.M))
+    result = replicate("run", str(path), "--quiet", cwd=tmp_path)
+    assert_usage_error(result, message)
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_os_errors_on_the_log_path_are_one_line(tmp_path):
+    def refused(out: Path | str, message: str) -> None:
+        result = replicate("run", "A1", "--features", "sp", "--out", str(out), cwd=tmp_path)
+        assert_usage_error(result, message)
+
+    refused(tmp_path / ("a" * 250 + ".mcap"), "too long")
+    loop = tmp_path / "loop.mcap"
+    loop.symlink_to(loop)
+    refused(loop, "cannot write the log")
+    for root in ("/", "."):
+        refused(root, "directory")
 
 
 def test_unwritable_output_is_refused_before_the_run(tmp_path):
