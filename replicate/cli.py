@@ -28,9 +28,9 @@ from replicate.experiments import (
 )
 from replicate.features import FEATURE_SETS
 from replicate.log import check_output
+from replicate.parallel import Job, run_jobs
 from replicate.platforms import PLATFORMS
 from replicate.platforms.arm_config import RENDERERS
-from replicate.runner import run
 from replicate.screen import summary_lines
 
 EXIT_USAGE = 2
@@ -54,12 +54,19 @@ def cmd_list(_: argparse.Namespace) -> int:
     return 0
 
 
-def log_path(out: Path | None, name: str, features: str, several: bool) -> Path:
-    """logs/<experiment>-<features>.mcap, or --out (with -<features> added to its stem
-    when one command runs several feature sets)."""
-    if out is None:
-        return Path("logs") / f"{name}-{features}.mcap"
-    return out.with_stem(f"{out.stem}-{features}") if several else out
+def log_paths(out: Path | None, runs: list[tuple[str, str]]) -> list[Path]:
+    """Where each (experiment, feature set) run logs: logs/<experiment>-<features>.mcap by
+    default; in --out when it is a directory (it exists as one, ends with '/', or several
+    experiments run); else --out itself as a file, with -<features> added to its stem when
+    several feature sets run; the .mcap suffix always."""
+    several = len({name for name, _ in runs}) > 1
+    if out is None or out.is_dir() or str(out).endswith("/") or several:
+        folder = Path("logs") if out is None else out
+        return [folder / f"{name}-{features}.mcap" for name, features in runs]
+    stem = out.with_suffix("") if out.suffix == ".mcap" else out
+    if len(runs) == 1:
+        return [stem.with_name(stem.name + ".mcap")]
+    return [stem.with_name(f"{stem.name}-{features}.mcap") for _, features in runs]
 
 
 class Interrupts:
@@ -93,20 +100,48 @@ def with_renderer(exp: Experiment, renderer: str | None) -> Experiment:
     return replace(exp, platform_config=replace(exp.platform_config, renderer=renderer))
 
 
+def experiments_named(names: list[str], robot: str | None) -> list[Experiment]:
+    """The experiments a command names: ids, robot numbers, files, or ``all`` (every
+    shipped one; with --robot, its robot runs)."""
+    if names == ["all"]:
+        return [load(path) for path in available(robot)]
+    return [resolve(name, robot) for name in names]
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    exp = with_renderer(resolve(args.experiment, args.robot), args.renderer)
-    sets = (args.features,) if args.features else exp.features
-    paths = [log_path(args.out, exp.name, features, len(sets) > 1) for features in sets]
+    experiments = [
+        with_renderer(exp, args.renderer) for exp in experiments_named(args.experiment, args.robot)
+    ]
+    runs = [
+        (exp, features)
+        for exp in experiments
+        for features in ((args.features,) if args.features else exp.features)
+    ]
+    paths = log_paths(args.out, [(exp.name, features) for exp, features in runs])
+    if len(set(paths)) < len(paths):
+        raise UsageError("two runs would write the same log; name the experiments apart")
     for path in paths:
         check_output(path, args.force)
+    jobs = [Job(exp, features, path) for (exp, features), path in zip(runs, paths, strict=True)]
     with Interrupts() as interrupts:
-        for features, path in zip(sets, paths, strict=True):
-            summary = run(exp, features, path, not args.quiet, interrupts)
-            print("\n".join(summary_lines(exp.name, features, summary)))
-            print(f"  log               {path}")
-            if interrupts.received is not None:  # the shell's convention: 128 + signal
-                return 128 + interrupts.received.value
+        for job, summary in run_jobs(jobs, args.workers, interrupts, not args.quiet):
+            print("\n".join(summary_lines(job.exp.name, job.features, summary)))
+            print(f"  log               {job.log}")
+        if interrupts.received is not None:  # the shell's convention: 128 + signal
+            return 128 + interrupts.received.value
     return 0
+
+
+def workers(text: str) -> int:
+    """--workers: an integer from 1 to 4 x the CPUs."""
+    limit = 4 * (os.cpu_count() or 1)
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= limit:
+        raise argparse.ArgumentTypeError(f"expected an integer from 1 to {limit}, got {text!r}")
+    return value
 
 
 class Parser(argparse.ArgumentParser):
@@ -125,13 +160,25 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True, parser_class=Parser)
     sub.add_parser("list", help="one line per shipped experiment").set_defaults(func=cmd_list)
     p = sub.add_parser("run", help="run an experiment and log it to MCAP")
-    p.add_argument("experiment", help="A1..A7, 1..5 (robot runs B1..B5), or a .toml file")
+    p.add_argument(
+        "experiment", nargs="+",
+        help="A1..A7, 1..5 (robot runs B1..B5), .toml files, or all (every shipped one)",
+    )  # fmt: skip
     p.add_argument(
         "--features", choices=FEATURE_SETS.names(), help="run one feature set only (any "
         "registered set, whether or not the experiment file lists it)",
     )  # fmt: skip
-    p.add_argument("--out", type=Path, help="log file (default logs/<experiment>-<features>.mcap)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "-o", "--out", type=Path,
+        help="where the logs go: a directory (logs/ by default; <experiment>-<features>.mcap "
+        "inside it), or, for one experiment, a file (-<features> added when several sets run)",
+    )  # fmt: skip
+    p.add_argument(
+        "-w", "--workers", type=workers, default=os.cpu_count() or 1,
+        help="runs at once, on local worker processes (default one per CPU); logs are "
+        "identical to a sequential run's",
+    )  # fmt: skip
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--force", action="store_true",
         help="overwrite an existing --out file that is not a log of replicate",

@@ -66,21 +66,22 @@ def run(
     interrupted: Callable[[], str | None] | None = None,
 ) -> RunSummary:
     """One run of ``exp`` with ``features``, logged to ``log_path``; ``interrupted()``
-    (polled every step) ends it with status interrupted and its reason."""
+    (polled every step) ends it with status interrupted and its reason. The progress bar
+    counts steps and shows |e|, with no total: a run's length is not known in advance."""
     setup = build(exp, features)
     try:
         with (
             Recorder(log_path, exp.to_json(), setup.description(len(exp.points))) as recorder,
             tqdm(
-                total=exp.stop.max_steps, desc=f"{exp.name} s_{features}", unit="step",
-                disable=None if progress else True, leave=False,
+                desc=f"{exp.name} s_{features}", unit="step", disable=None if progress else True,
+                leave=False,
             ) as bar,
         ):  # fmt: skip
 
             def on_step(k: int, e_norm: float) -> None:
                 bar.update(1)
-                if k % 50 == 0:
-                    bar.set_postfix_str(f"|e|={e_norm:.2e}")
+                if k % 10 == 0:
+                    bar.set_postfix_str(f"|e|={e_norm:.2e}", refresh=False)
 
             return servo(
                 setup.platform, setup.sensor, setup.law, exp.stop, exp.control, recorder,
