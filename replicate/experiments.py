@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from replicate import shipped
 from replicate.cameras import CameraModel, read_camera
 from replicate.config import LIMIT, ExperimentError, Pose, Table
 from replicate.control import Control
@@ -29,7 +30,7 @@ from replicate.geometry import Array, inverse, transform_points
 from replicate.platforms import PLATFORMS
 from replicate.stopping import Stop
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS_DIR = shipped.EXPERIMENTS_DIR
 DEFAULT_ROBOT = "viper850"
 """The robot of the experiments at the top of experiments/ (the paper's: a 6-DOF arm)."""
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import sys
 from functools import cache
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -22,8 +21,9 @@ from replicate.cameras import CameraModel
 from replicate.geometry import Array
 from replicate.rendering.fisheye import FisheyeRenderer
 from replicate.rendering.perspective import PerspectiveRenderer
+from replicate.shipped import URDF_DIR
 
-TARGET_URDF = str(Path(__file__).resolve().parents[2] / "urdf" / "target.urdf")
+TARGET_URDF = str(URDF_DIR / "target.urdf")
 DISC_RADIUS = 0.005
 DISC_CENTRES_O: Array = np.array(
     [

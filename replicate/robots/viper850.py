@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array, theta_u
+from replicate.shipped import URDF_DIR
 from replicate.robots.base import eJe, yoshikawa
 
 # Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
@@ -35,7 +36,7 @@ D6 = 0.1816  # m, frame 6 to the end-effector frame e along z (vpViper850)
 JOINT_LIMITS: Array = np.deg2rad(
     [[-170, 170], [-190, 45], [-29, 256], [-190, 190], [-120, 120], [-360, 360]]
 ).astype(float)
-URDF_PATH = Path(__file__).resolve().parents[2] / "urdf" / "viper850.urdf"
+URDF_PATH = URDF_DIR / "viper850.urdf"
 JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
 EE_LINK = 6  # the pybullet link after the fixed joint ee_joint: frame e
 
