@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array, theta_u
-from replicate.shipped import URDF_DIR
 from replicate.robots.base import eJe, yoshikawa
+from replicate.shipped import URDF_DIR
 
 # Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
 DH: Array = np.array(
