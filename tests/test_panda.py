@@ -12,12 +12,14 @@ import pytest
 import yourdfpy
 from scipy.spatial.transform import RigidTransform
 
+from replicate.analysis.load import read_messages
 from replicate.experiments import EXPERIMENTS_DIR, Experiment, load
 from replicate.geometry import Array, inverse, pose, pose_error, theta_u, transform_points
 from replicate.rendering import DISC_CENTRES_O, DISC_RADIUS, load_target, renderer_for
 from replicate.robots import ROBOTS
 from replicate.robots.base import eJe
 from replicate.robots.panda import (
+    ACTIVATION,
     DAMPING_MAX,
     EE_LINK,
     JOINT_LIMITS,
@@ -30,7 +32,7 @@ from replicate.robots.panda import (
     fJe,
     fMe,
     inverse_kinematics,
-    joint_range_gradient,
+    joint_limit_gradient,
     joint_velocities,
     manipulability,
 )
@@ -241,16 +243,44 @@ def test_joint_velocities_reproduce_the_twist() -> None:
     assert tested > 100
 
 
+def near_limits(rng: np.random.Generator, n: int) -> Array:
+    """n joint vectors with one to three joints inside the activation zone of a limit."""
+    lower, upper = JOINT_LIMITS.T
+    span = upper - lower
+    q = random_q(rng, n, margin=0.0)
+    for q_k in q:
+        joints = rng.choice(7, size=rng.integers(1, 4), replace=False)
+        depth = rng.uniform(0.01, ACTIVATION, joints.size) * span[joints]
+        q_k[joints] = np.where(
+            rng.random(joints.size) < 0.5, lower[joints] + depth, upper[joints] - depth
+        )
+    return q
+
+
 def test_null_space_term_moves_the_joints_not_e() -> None:
-    """With ``v_e = 0`` the joints still move (towards the middle of their ranges: Liegeois'
-    criterion never decreases), and e does not: ``eJe dq/dt = 0``."""
-    for q in random_q(np.random.default_rng(7), 100):
+    """With ``v_e = 0`` a joint within the activation zone of a limit still moves, down the
+    joint-limit cost, and e does not (``eJe dq/dt = 0``); between the zones nothing moves."""
+    for q in near_limits(np.random.default_rng(7), 100):
         dq = joint_velocities(q, np.zeros(6))
         assert np.linalg.norm(dq) > 0
         np.testing.assert_allclose(eJe(PANDA, q) @ dq, 0.0, rtol=0, atol=1e-14)
-        assert joint_range_gradient(q) @ dq >= 0
-    middle = JOINT_LIMITS.mean(axis=1)
-    np.testing.assert_array_equal(joint_range_gradient(middle), 0.0)
+        assert joint_limit_gradient(q) @ dq <= 0
+    lower, upper = JOINT_LIMITS.T
+    inside = random_q(np.random.default_rng(8), 100, margin=0.0)
+    inside = lower + ACTIVATION * (upper - lower) + (1 - 2 * ACTIVATION) * (inside - lower)
+    for q in inside:
+        np.testing.assert_array_equal(joint_velocities(q, np.zeros(6)), 0.0)
+
+
+def test_null_space_motion_draws_a_joint_back_from_its_limit() -> None:
+    """From joint 1 a degree from its upper limit, 5 s of null-space motion alone take it
+    more than 10 degrees from it, e staying put (to the Euler steps' second order)."""
+    q = np.array([2.88, -0.5, 0.3, -2.0, 0.3, 1.8, 0.4])
+    fMe_0, dt = fMe(q), 1e-3
+    for _ in range(5000):
+        q = q + joint_velocities(q, np.zeros(6)) * dt
+    assert JOINT_LIMITS[0, 1] - q[0] > np.radians(10)
+    assert_same_pose(fMe(q), fMe_0, 1e-5)
 
 
 def test_damping_bounds_the_joint_rates_near_a_singularity() -> None:
@@ -330,21 +360,31 @@ def test_the_arm_hides_no_disc(name: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def panda_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunSummary]:
-    """The five Panda experiments, each run once: {name: RunSummary}."""
+def panda_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[RunSummary, Path]]:
+    """The five Panda experiments, each run once: {name: (summary, log)}."""
     out = tmp_path_factory.mktemp("panda")
-    return {name: run(experiment(name), "sp", out / f"{name}.mcap") for name in PANDA_EXPERIMENTS}
+    logs = {name: out / f"{name}.mcap" for name in PANDA_EXPERIMENTS}
+    return {name: (run(experiment(name), "sp", log), log) for name, log in logs.items()}
 
 
 @pytest.mark.parametrize("name", PANDA_EXPERIMENTS)
-def test_panda_experiment_converges(panda_runs: dict[str, RunSummary], name: str) -> None:
-    summary = panda_runs[name]
+def test_panda_experiment_converges(
+    panda_runs: dict[str, tuple[RunSummary, Path]], name: str
+) -> None:
+    """Within 1 mm and 0.1 deg, hand-eye error included, every joint outside the activation
+    zones of its limits (the minimum-norm solution alone moved the arm)."""
+    summary, log = panda_runs[name]
+    q = np.array([m["q"] for m in read_messages(log, "/joints")])
+    lower, upper = JOINT_LIMITS.T
+    margin = np.minimum(q - lower, upper - q) / (upper - lower)
     print(
         f"{name} panda: {summary.status}, {summary.steps} steps, "
         f"{summary.final_translation_m * 1e3:.4f} mm, {summary.final_rotation_deg:.4f} deg, "
         f"max |v| {summary.max_v:.4g} m/s, max |w| {summary.max_w:.4g} rad/s, "
-        f"max cond(L_v) {summary.max_cond_Lv:.4g}"
+        f"max cond(L_v) {summary.max_cond_Lv:.4g}, "
+        f"closest to a limit {np.degrees(np.minimum(q - lower, upper - q)).min():.1f} deg"
     )
     assert summary.status == "converged", summary.reason
     assert summary.final_translation_m < 1e-3
     assert summary.final_rotation_deg < 0.1
+    assert margin.min() > ACTIVATION

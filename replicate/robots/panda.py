@@ -1,27 +1,32 @@
 """The Franka Emika Panda: seven revolute joints, so one degree of redundancy for a 6-DOF task.
 
 Kinematics from Franka's published Denavit-Hartenberg table (Franka Control Interface
-documentation, "Robot and interface specifications"), in the modified (Craig) convention:
-frame i is frame i-1 moved by
+documentation, "Robot and interface specifications",
+https://frankaemika.github.io/docs/control_parameters.html), in the modified (Craig)
+convention (J. J. Craig, "Introduction to Robotics", chapter 3): frame i is frame i-1
+moved by
 
     T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(q_i) Tz(d_i),
 
 with the table's row i giving ``(a_{i-1}, d_i, alpha_{i-1})``, and the flange F, the
 end-effector frame e here, ``Tz(0.107)`` from frame 7: ``fMe(q) = T1 ... T7 Tz(0.107)``.
-Joint i turns about z of frame i. The URDF is the one in pybullet's data package
-(``pybullet_data/franka_panda/panda.urdf``, referenced where it is installed: its meshes come
-with it), whose link frames ``panda_link1 .. panda_link7`` are DH frames 1..7 and
-``panda_link8`` the flange, with the URDF joint angles equal to ``q``. Its hand
-(``panda_hand``, turned -45 degrees about the flange axis) and two fingers are fixed to the
-flange; the fingers are not joints of q.
+Joint i turns about z of frame i.
+
+The URDF is the one in pybullet's data package (``pybullet_data/franka_panda/panda.urdf``),
+referenced where pybullet installs it, with the meshes it names: nothing in it needs
+changing. Its link frames ``panda_link1 .. panda_link7`` are DH frames 1..7 and
+``panda_link8`` the flange, its joint angles equal to ``q``. The hand (``panda_hand``,
+turned -45 degrees about the flange axis) is fixed to the flange; its two prismatic finger
+joints are not joints of q: they stay closed, at their lower limit, where loading puts them
+and pybullet's default velocity motors (target 0) hold them.
 
 The joint limits are Franka's documented ones (they are the URDF's ``safety_controller``
 soft limits; the URDF's ``limit`` tags, which pybullet enforces, are wider).
 
 Redundancy is resolved twice: the inverse kinematics keeps the self-motion of its seed (each
 damped least-squares step is the smallest joint motion that reduces the pose residual), and
-the velocity resolution adds a motion in the null space of the Jacobian that draws the
-joints towards the middle of their ranges (``joint_velocities``).
+the velocity resolution is the minimum-norm one, plus, for a joint near a limit, a motion in
+the null space of the Jacobian that draws it back (``joint_velocities``).
 """
 
 from __future__ import annotations
@@ -73,8 +78,10 @@ MANIPULABILITY_MIN = 1e-3
 # below which it is damped, and the damping at a singularity (Chiaverini 1997).
 SIGMA_DAMPED = 0.05
 DAMPING_MAX = 0.05
-# Gain (rad^2/s) of the gradient of Liegeois' joint-range criterion.
-NULL_SPACE_GAIN = 10.0
+# The joint-limit term (joint_velocities): the fraction of each joint's range, at either end,
+# where it acts, and its gain (rad^2/s).
+ACTIVATION = 0.1
+NULL_SPACE_GAIN = 6.0
 
 
 def _modified_dh(a: float, d: float, alpha: float, theta: float) -> Array:
@@ -178,52 +185,66 @@ def inverse_kinematics(
     return q
 
 
-def joint_range_gradient(q: ArrayLike) -> Array:
-    """The gradient of Liegeois' joint-range criterion (A. Liegeois, "Automatic supervisory
-    control of the configuration and behavior of multibody mechanisms", IEEE SMC 7(12), 1977;
-    Siciliano et al., "Robotics", 2009, eq. 3.57)
+def joint_limit_gradient(q: ArrayLike) -> Array:
+    """The gradient of a joint-limit cost that is zero but within ACTIVATION (rho) of a
+    joint's range from either limit (the activation thresholds of F. Chaumette, E. Marchand,
+    "A redundancy-based iterative approach for avoiding joint limits: application to visual
+    servoing", IEEE T-RA 17(5), 2001; rho = 0.1 as in ViSP's
+    vpServo::secondaryTaskJointLimitAvoidance):
 
-        w(q) = -1/(2n) sum_i ((q_i - qbar_i) / (q_max,i - q_min,i))^2,
+        H(q) = 1/2 sum_i (b_i / (q_max,i - q_min,i))^2,
+        b_i = q_i - q_max,i + rho (q_max,i - q_min,i)   beyond the upper threshold,
+              q_i - q_min,i - rho (q_max,i - q_min,i)   below the lower threshold, 0 between,
 
-    largest (0) with every joint in the middle ``qbar`` of its range:
-    ``dw/dq_i = -(q_i - qbar_i) / (n (q_max,i - q_min,i)^2)``."""
+    ``dH/dq_i = b_i / (q_max,i - q_min,i)^2``, continuous, zero between the thresholds."""
     q = np.asarray(q, dtype=float)
     lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
-    return -(q - (lower + upper) / 2) / (len(q) * (upper - lower) ** 2)
+    span = upper - lower
+    high, low = upper - ACTIVATION * span, lower + ACTIVATION * span
+    beyond = np.where(q > high, q - high, np.where(q < low, q - low, 0.0))
+    return beyond / span**2
 
 
 def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
     """dq/dt for the end-effector twist ``v_e`` (in e): a damped pseudo-inverse of
-    ``J = eJe(q)`` plus Liegeois' gradient projected on J's null space,
+    ``J = eJe(q)`` plus the joint-limit gradient projected on J's null space (Liegeois'
+    gradient projection: A. Liegeois, "Automatic supervisory control of the configuration
+    and behavior of multibody mechanisms", IEEE T-SMC 7(12), 1977),
 
-        dq/dt = J# v_e + N k0 grad w(q),    J# = sum_i s_i / (s_i^2 + mu^2) v_i u_i^T,
+        dq/dt = J# v_e - N k0 grad H(q),    J# = sum_i s_i / (s_i^2 + mu^2) v_i u_i^T,
         N = v_7 v_7^T,
 
     from the SVD ``J = sum_i s_i u_i v_i^T`` (s_1 >= ... >= s_6), ``v_7`` the right singular
     vector J maps to 0 (J has six rows), so that ``J N = 0``: the null-space term moves the
-    elbow, never e. Damping (Chiaverini, "Singularity-robust task-priority redundancy
-    resolution", IEEE T-RA 13(3), 1997): ``mu^2 = DAMPING_MAX^2 (1 - (s_6 / SIGMA_DAMPED)^2)``
-    when the smallest singular value s_6 is below SIGMA_DAMPED, else 0, so that ``J J# = I``
-    (the twist exactly as commanded) away from singularities. With DAMPING_MAX =
-    SIGMA_DAMPED = epsilon, ``s_6^2 + mu^2 = epsilon^2`` whenever damped, so that every gain
-    ``s_i / (s_i^2 + mu^2)`` is at most ``1 / epsilon``: ``|J# v_e| <= |v_e| / epsilon``
-    everywhere (undamped: ``|v_e| / s_6``, unbounded), ``|v_e| / (2 epsilon)`` at a singularity.
+    elbow, never e. Damping (S. Chiaverini, "Singularity-robust task-priority redundancy
+    resolution for real-time kinematic control of robot manipulators", IEEE T-RA 13(3),
+    1997): ``mu^2 = DAMPING_MAX^2 (1 - (s_6 / SIGMA_DAMPED)^2)`` when the smallest singular
+    value s_6 is below SIGMA_DAMPED, else 0, so that ``J J# = I`` (the twist exactly as
+    commanded) away from singularities. With DAMPING_MAX = SIGMA_DAMPED = epsilon,
+    ``s_6^2 + mu^2 = epsilon^2`` whenever damped, so that every gain ``s_i / (s_i^2 + mu^2)``
+    is at most ``1 / epsilon``: ``|J# v_e| <= |v_e| / epsilon`` everywhere (undamped:
+    ``|v_e| / s_6``, unbounded), ``|v_e| / (2 epsilon)`` at a singularity.
 
     The numbers. epsilon = 0.05, half the smallest s_6 met along the five robot experiments
     (0.107, B2), so that they run undamped, with the twist as commanded; the joint rates are
-    then at most 20 times the twist anywhere. NULL_SPACE_GAIN k0 = 10 rad^2/s: with
-    n = 7, a joint at a limit is drawn back at ``k0 / (2 n (q_max - q_min))`` before
-    projection, 0.12 rad/s (joint 1) to 0.24 rad/s (joint 4, the narrowest range), a tenth of
-    the joint speed limits (2.175 rad/s for joints 1-4), and a joint alone would return with
-    the time constant ``n (q_max - q_min)^2 / k0``, 6 s (joint 4) to 24 s (joint 1): slower
-    than the servo's 1 s, so that the elbow drifts while the camera converges, and where no
-    joint nears a limit (the experiments stay 56 deg or more inside every range) the term
-    changes the runs little."""
+    then at most 20 times the twist anywhere. NULL_SPACE_GAIN k0 = 6 rad^2/s: at a limit
+    a joint is drawn back at ``k0 rho / (q_max - q_min)`` before projection, 0.2 rad/s for
+    joint 4 (the narrowest range, 3.0 rad) to 0.1 rad/s for joint 1 (5.8 rad), a tenth of the
+    joint speed limits (2.175 rad/s for joints 1-4), with the time constant
+    ``(q_max - q_min)^2 / k0`` of a joint alone, 1.5 s to 5.6 s, no faster than the servo's
+    1 s. The term acts only within rho of a limit (17 deg for joint 4, 33 deg for joint 1):
+    a null-space motion that never stops (the gradient of a cost centred mid-range, as
+    Liegeois') moves the camera by micrometres, second-order effects of each period's joint
+    step, which re-samples the rendering's noise after the camera has converged (measured:
+    with such a term, k0 = 10, and TinyRenderer, B5's image error wandered near 1e-4, ten
+    times the stopping tolerance, for 350 periods). The five robot
+    experiments stay 56 deg or more from every limit: they run with the minimum-norm
+    solution alone, as a 6-joint arm would."""
     U, s, Vt = np.linalg.svd(eJe(PANDA, q))
     damping = DAMPING_MAX**2 * max(0.0, 1.0 - (s[-1] / SIGMA_DAMPED) ** 2)
     dq_task = Vt[:6].T @ (s / (s**2 + damping) * (U.T @ np.asarray(v_e, dtype=float)))
     null = Vt[6]
-    return dq_task + null * (null @ (NULL_SPACE_GAIN * joint_range_gradient(q)))
+    return dq_task - null * (null @ (NULL_SPACE_GAIN * joint_limit_gradient(q)))
 
 
 @dataclass(frozen=True)
