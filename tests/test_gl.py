@@ -268,3 +268,29 @@ def test_forced_fallback_says_why_in_one_line():
     assert len(lines) == 1, result.stderr
     assert "TinyRenderer" in lines[0] and "REPLICATE_NO_GL" in lines[0]
     assert all(package in lines[0] for package in gl_module.EGL_PACKAGES)
+
+
+@needs_gl
+def test_a_fork_falls_back_instead_of_hanging(client):
+    """llvmpipe cannot start again in a fork of a process that started OpenGL: there auto
+    chooses TinyRenderer, and a renderer made before the fork raises rather than hangs."""
+    renderer = gl_module.GLRenderer(PERSPECTIVE)
+    wMc = wMo @ pose([0.0, 0.0, 0.6], [np.pi, 0, 0])
+    renderer.render(client, wMc)
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child writes what it finds, and exits
+        try:
+            fallback = isinstance(renderer_for(PERSPECTIVE, 1), PerspectiveRenderer)
+            try:
+                renderer.render(client, wMc)
+                raised = False
+            except RuntimeError:
+                raised = True
+            os.write(write, f"{fallback} {raised}".encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    os.waitpid(pid, 0)
+    assert os.read(read, 100).decode() == "True True"
+    os.close(read)

@@ -25,8 +25,10 @@ pixel, the ``samples`` samples of its k x k fine pixels: the mean over its ``k^2
 coverage samples, rounded once to uint8.
 
 One OpenGL context per process (``context()``), made current before each render: other
-contexts in the process do not disturb it; a forked child makes its own. Framebuffers and
-vertex buffers are cached in it and shared by every renderer of the process.
+contexts in the process do not disturb it. A process forked from one that started OpenGL
+has none (``unavailable`` says so; ``auto`` falls back to TinyRenderer there): llvmpipe
+would hang. Framebuffers and vertex buffers are cached in the context and shared by every
+renderer of the process.
 """
 
 from __future__ import annotations
@@ -122,14 +124,24 @@ void main() {
 """
 
 
+_STARTED_IN: set[int] = set()
+"""The processes that created a context (a fork inherits its parent's)."""
+
+
 @cache
 def _context_of(pid: int) -> Any:
-    """The OpenGL context of process ``pid`` (its first call; a fork calls again). Mesa's
-    own warnings on a failed start (written to fd 2) are silenced: the caller says why."""
+    """The OpenGL context of process ``pid``. A process forked from one that created a
+    context gets none: llvmpipe's threads do not survive the fork and a new context's first
+    draw would hang. Mesa's own warnings on a failed start (written to fd 2) are silenced:
+    the caller says why."""
     import moderngl
 
+    if _STARTED_IN - {pid}:
+        raise RuntimeError("forked from a process that started OpenGL")
     with silenced():
-        return moderngl.create_context(standalone=True, backend="egl", require=330)
+        ctx = moderngl.create_context(standalone=True, backend="egl", require=330)
+    _STARTED_IN.add(pid)
+    return ctx
 
 
 def context() -> Any:
@@ -230,7 +242,11 @@ class GLRenderer:
             raise RuntimeError(f"GLRenderer: {reason}; {ENABLE}")
         self.camera, self.supersampling, self.samples = camera, supersampling, samples
         self.near, self.far = near, far
-        self.ctx = context()
+
+    @property
+    def ctx(self) -> Any:
+        """The process's context (``context()``: none in a fork of a process that has one)."""
+        return context()
 
     def render(
         self, client: int, wMc: ArrayLike, window: Window | None = None
