@@ -1,5 +1,5 @@
 """The visual shapes of a pybullet scene, as pybullet reports them: what the OpenGL renderer
-draws, and what the fish-eye bounds to skip the cube faces that see nothing.
+draws, and what every renderer bounds to draw only the part of an image that sees a shape.
 
 Each shape is one entry of ``p.getVisualShapeData`` of a body: its geometry (box of full
 extents ``dimensions``, sphere of radius ``dimensions[0]``, cylinder or capsule of length
@@ -12,7 +12,8 @@ frame (``getDynamicsInfo``, entries 3 and 4). A shape's pose is ``wMv = wMl lMv`
 
 Triangles are given in the visual frame with their scale applied, as unindexed vertices and
 normals (flat on boxes and meshes, smooth on spheres, cylinders' sides and capsules).
-Planes have no visual in pybullet (its renderers draw none) and are skipped.
+Planes have no visual in pybullet (its renderers draw none) and are skipped; textures are
+not read (a shape has its rgba colour alone).
 """
 
 from __future__ import annotations
