@@ -10,32 +10,65 @@ worker processes or a Dask cluster) and however many workers there are.
 Sampling (docs/sweep.md): the rotation thetau(c*Rc) has an angle uniform in
 [0, max_angle] about an axis uniform on the sphere; the translation c*tc a length uniform
 in [0, max_translation] along a direction uniform on the sphere, drawn independently.
+
+A sweep stops early when ``stop()`` says so (``replicate.cli.Interrupts``): the chunks
+already done are kept, the runs under way are dropped and their workers killed.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import socket
+import sys
+import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from functools import partial
+from typing import TYPE_CHECKING, Any
+from urllib.parse import urlsplit
 
 import numpy as np
 
-from replicate.batch import simulate
+from replicate.batch import StepCallback, simulate
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.geometry import Array, pose
 from replicate.platforms import PLATFORMS
 from replicate.status import Status
+from replicate.stopping import MAX_COND
 
 if TYPE_CHECKING:
     import pandas as pd
+    from distributed import Client
 
 OUTCOMES = tuple(str(s) for s in Status if s not in (Status.JOINT_LIMIT, Status.INTERRUPTED))
 """The statuses a free-camera run of a sweep can end with (replicate.status)."""
 DEFAULT_FOV_DEG = 180.0  # the half-space in front of the camera: the paper's unbounded image
 DEFAULT_CHUNK = 2500
 SETS = ("sp", "pp")
+MAX_N = 1_000_000  # poses: 2 million runs, a table of about 250 MB
+MAX_TRANSLATION_M = 10.0  # twenty times the A-series scene's depth
+MAX_CHUNK = 100_000  # runs per task: about 250 MB of batch arrays per worker
+MAX_SEED = 2**63 - 1  # as an experiment file's seed
+COND_RANGE = f"in (0, {MAX_COND:g}]"
+DEFAULT_CONNECT_TIMEOUT_S = 10.0
+MAX_CONNECT_TIMEOUT_S = 600.0
+DASK_PORT = 8786  # a Dask scheduler's port when the address names none
+POLL_S = 0.05  # how often a running sweep looks for finished chunks and for stop()
+COLUMNS = (
+    "run", "features", "tx", "ty", "tz", "tux", "tuy", "tuz", "angle_deg", "translation_m",
+    "outcome", "steps", "final_error", "final_translation_m", "final_rotation_deg",
+)  # fmt: skip
+"""The table's columns, in order (docs/sweep.md)."""
+
+Stop = Callable[[], object]
+"""Asked between chunks (and between steps in this process): truthy to stop the sweep."""
+
+
+def _never() -> None:
+    return None
 
 
 @dataclass(frozen=True)
@@ -53,17 +86,29 @@ class Sweep:
 
     def __post_init__(self) -> None:
         checks = [
-            (self.n > 0, f"--n must be a positive number of poses, got {self.n}"),
-            (0 < self.max_angle_deg <= 180, "--max-angle must be in (0, 180] degrees"),
-            (self.max_translation_m > 0, "--max-translation must be positive (m)"),
-            (0 < self.fov_deg <= 360, "--fov-deg must be in (0, 360] degrees"),
-            (self.singular_cond is None or self.singular_cond > 0, "--singular-cond must be > 0"),
-            (self.max_cond_lv is None or self.max_cond_lv > 0, "--max-cond-lv must be > 0"),
-            (self.chunk > 0, "--chunk must be a positive number of runs"),
-        ]
-        for ok, message in checks:
+            ("--n", self.n, 1 <= self.n <= MAX_N, f"a number of poses in [1, {MAX_N:,}]"),
+            ("--seed", self.seed, 0 <= self.seed <= MAX_SEED, "an integer in [0, 2**63 - 1]"),
+            ("--max-angle", self.max_angle_deg, 0 < self.max_angle_deg <= 180, "in (0, 180] deg"),
+            (
+                "--max-translation", self.max_translation_m,
+                0 < self.max_translation_m <= MAX_TRANSLATION_M,
+                f"in (0, {MAX_TRANSLATION_M:g}] m",
+            ),
+            ("--fov-deg", self.fov_deg, 0 < self.fov_deg <= 360, "in (0, 360] deg"),
+            ("--singular-cond", self.singular_cond, _bound(self.singular_cond), COND_RANGE),
+            ("--max-cond-lv", self.max_cond_lv, _bound(self.max_cond_lv), COND_RANGE),
+            (
+                "--chunk", self.chunk, 1 <= self.chunk <= MAX_CHUNK,
+                f"a number of runs in [1, {MAX_CHUNK:,}]",
+            ),
+        ]  # fmt: skip
+        for option, value, ok, expected in checks:
             if not ok:
-                raise UsageError(message)
+                raise UsageError(f"{option} must be {expected}, got {value}")
+
+
+def _bound(cond: float | None) -> bool:
+    return cond is None or 0 < cond <= MAX_COND
 
 
 def sample_poses(sweep: Sweep) -> tuple[Array, Array]:
@@ -116,9 +161,33 @@ def tasks(sweep: Sweep) -> list[Task]:
     ]
 
 
-def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -> dict[str, Array]:
+@dataclass(frozen=True)
+class Work:
+    """What every task of a sweep shares: the experiment, the field of view, the poses."""
+
+    exp: Experiment
+    fov_deg: float
+    t: Array
+    tu: Array
+
+    def poses(self, task: Task) -> tuple[Array, Array]:
+        return self.t[task.start : task.stop], self.tu[task.start : task.stop]
+
+
+class Stopped(Exception):
+    """A chunk run in this process was abandoned because ``stop()`` asked for it."""
+
+
+def run_task(
+    exp: Experiment,
+    fov_deg: float,
+    task: Task,
+    t: Array,
+    tu: Array,
+    on_step: StepCallback | None = None,
+) -> dict[str, Array]:
     """Simulate one chunk; the per-run figures the table keeps."""
-    result = simulate(exp, task.features, pose(t, tu), fov_deg)
+    result = simulate(exp, task.features, pose(t, tu), fov_deg, on_step)
     return {
         "outcome": np.array(result.statuses, dtype=str),
         "steps": result.steps,
@@ -128,96 +197,251 @@ def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -
     }
 
 
-Runner = Callable[[list[Task]], Iterator[tuple[Task, dict[str, Array]]]]
+Results = Iterator[tuple[Task, dict[str, Array]]]
+Runner = Callable[[Work, list[Task], Stop], Results]
+"""Runs the tasks, yielding each one's results as it finishes, until all are done or
+``stop()`` says to stop; it leaves nothing running behind it."""
 
 
-def local_runner(exp: Experiment, sweep: Sweep, t: Array, tu: Array, workers: int) -> Runner:
+def local_runner(workers: int) -> Runner:
     """Runs the tasks in this process (one worker) or in ``workers`` local processes."""
+    return _in_process if workers == 1 else partial(_in_workers, workers)
 
-    def run(todo: list[Task]) -> Iterator[tuple[Task, dict[str, Array]]]:
-        args = [(exp, sweep.fov_deg, task, t[task.start : task.stop], tu[task.start : task.stop])
-                for task in todo]  # fmt: skip
-        if workers == 1:
-            for task, a in zip(todo, args, strict=True):
-                yield task, run_task(*a)
+
+def _in_process(work: Work, todo: list[Task], stop: Stop) -> Results:
+    def check(*_: Any) -> None:
+        if stop():
+            raise Stopped
+
+    for task in todo:
+        try:
+            result = run_task(work.exp, work.fov_deg, task, *work.poses(task), check)
+        except Stopped:
             return
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(min(workers, len(todo))) as pool:
-            futures = {pool.submit(run_task, *a): task for task, a in zip(todo, args, strict=True)}
-            for future in as_completed(futures):
-                yield futures[future], future.result()
-
-    return run
+        yield task, result
 
 
-def dask_runner(exp: Experiment, sweep: Sweep, t: Array, tu: Array, address: str) -> Runner:
-    """Runs the tasks on the Dask cluster whose scheduler is at ``address``; the workers
-    need this package installed. An unreachable scheduler is a UsageError."""
+def _in_workers(workers: int, work: Work, todo: list[Task], stop: Stop) -> Results:
+    pool = ProcessPoolExecutor(
+        min(workers, len(todo)), initializer=_worker_start, initargs=(os.getpid(),)
+    )
+    try:
+        futures = {
+            pool.submit(run_task, work.exp, work.fov_deg, task, *work.poses(task)): task
+            for task in todo
+        }
+        yield from _as_done(futures, stop)
+    finally:
+        _kill(pool)
+
+
+def _worker_start(parent: int) -> None:
+    """A local worker ignores Ctrl-C (a terminal sends it to the whole process group: the
+    parent stops the workers), ends on SIGTERM, and, on Linux, dies with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform == "linux":
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the parent died before prctl
+            os._exit(1)
+
+
+def _kill(pool: ProcessPoolExecutor) -> None:
+    """Ends the pool now, tasks under way included: its workers get SIGKILL (before
+    Python 3.14 the executor has no public handle on them, hence ``_processes``)."""
+    processes = list((pool._processes or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.kill()
+    for process in processes:
+        process.join()
+    pool.shutdown()
+
+
+def _as_done(futures: dict[Any, Task], stop: Stop) -> Results:
+    """Each future's task and result as it finishes (``concurrent.futures`` or Dask
+    futures), until all are done or ``stop()``; a future that failed because a worker was
+    stopped by the same signal ends the iteration instead of raising."""
+    pending = dict(futures)
+    while pending and not stop():
+        done = [future for future in pending if future.done()]
+        for future in done:
+            task = pending.pop(future)
+            if future.exception() is not None and stop():
+                return
+            yield task, future.result()
+        if not done:
+            time.sleep(POLL_S)
+
+
+@dataclass(frozen=True)
+class Scheduler:
+    """A Dask scheduler's address (tcp://host:port) and how long to wait for it to answer
+    and to have a worker."""
+
+    address: str
+    connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
+
+    def __post_init__(self) -> None:
+        if not 0 < self.connect_timeout_s <= MAX_CONNECT_TIMEOUT_S:
+            raise UsageError(
+                f"--connect-timeout must be in (0, {MAX_CONNECT_TIMEOUT_S:g}] s, "
+                f"got {self.connect_timeout_s}"
+            )
+        self.host_port()
+
+    def host_port(self) -> tuple[str, int]:
+        """The host and port of a tcp://HOST[:PORT] or HOST[:PORT] address (Dask's default
+        port 8786); UsageError otherwise."""
+        scheme, _, rest = self.address.rpartition("://")
+        if scheme == "tls":
+            raise UsageError(
+                f"--scheduler {self.address}: tls:// needs the cluster's certificates, which "
+                "replicate sweep does not take; reach the scheduler over tcp:// (through an "
+                "SSH tunnel, say)"
+            )
+        parts = urlsplit(f"//{rest}")
+        try:
+            port = DASK_PORT if parts.port is None else parts.port
+        except ValueError:  # not a number, or beyond 65535
+            port = 0
+        if scheme not in ("", "tcp") or not parts.hostname or port == 0 or parts.netloc != rest:
+            raise UsageError(
+                f"--scheduler takes a Dask scheduler's tcp://HOST:PORT, got {self.address!r}"
+            )
+        return parts.hostname, port
+
+    @property
+    def url(self) -> str:
+        host, port = self.host_port()
+        return f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"
+
+
+def connect(scheduler: Scheduler) -> Runner:
+    """The runner of the Dask cluster at ``scheduler``, once its scheduler answered and has
+    a worker, all within its connect timeout (else a UsageError); the workers need this
+    package installed."""
     import logging
 
-    from distributed import Client, as_completed
-
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
     try:
-        client = Client(address, timeout="3s")
-    except (OSError, TimeoutError, ValueError) as exc:
+        from distributed import Client
+    except ImportError:
         raise UsageError(
-            f"cannot reach the Dask scheduler at {address!r} ({type(exc).__name__}); "
-            "check the address or start one with `dask scheduler`"
+            "--scheduler needs dask.distributed: pip install 'fomena-vs-replicator[cluster]'"
         ) from None
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    deadline = time.monotonic() + scheduler.connect_timeout_s
+    _answers(scheduler, deadline)
+    try:
+        client = Client(scheduler.url, timeout=_left(deadline), set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise _unreachable(scheduler, type(exc).__name__) from None
+    try:
+        client.wait_for_workers(1, timeout=_left(deadline))
+    except TimeoutError:
+        client.close()
+        raise UsageError(
+            f"the Dask scheduler at {scheduler.address} has no worker (none joined within "
+            f"{scheduler.connect_timeout_s:g} s, --connect-timeout); start one with "
+            f"`dask worker {scheduler.url}`"
+        ) from None
+    return partial(_on_dask, client)
 
-    def run(todo: list[Task]) -> Iterator[tuple[Task, dict[str, Array]]]:
-        with client:
-            exp_f = client.scatter(exp, broadcast=True)
-            futures = {
-                client.submit(run_task, exp_f, sweep.fov_deg, task, t[task.start : task.stop],
-                              tu[task.start : task.stop], pure=False): task
-                for task in todo
-            }  # fmt: skip
-            for future in as_completed(futures):
-                yield futures[future], future.result()
 
-    return run
+def _left(deadline: float) -> float:
+    return max(deadline - time.monotonic(), 1e-3)
+
+
+def _answers(scheduler: Scheduler, deadline: float) -> None:
+    """Refuses a scheduler that does not answer by the deadline. A Dask server writes its
+    handshake as soon as it accepts a connection; distributed's Client waits for it
+    without a timeout, so a port that accepts and stays silent would hang it."""
+    try:
+        with socket.create_connection(scheduler.host_port(), _left(deadline)) as probe:
+            probe.settimeout(_left(deadline))
+            answer = probe.recv(1)
+    except TimeoutError:
+        raise UsageError(
+            f"the Dask scheduler at {scheduler.address} did not answer within "
+            f"{scheduler.connect_timeout_s:g} s; check that it is a Dask scheduler's address, "
+            "or allow longer with --connect-timeout"
+        ) from None
+    except OSError as exc:
+        raise _unreachable(scheduler, exc.strerror or type(exc).__name__) from None
+    if not answer:
+        raise _unreachable(scheduler, "it closed the connection without a word")
+
+
+def _unreachable(scheduler: Scheduler, why: str) -> UsageError:
+    return UsageError(
+        f"cannot reach the Dask scheduler at {scheduler.address} ({why}); check the address "
+        "or start one with `dask scheduler`"
+    )
+
+
+def _on_dask(client: Client, work: Work, todo: list[Task], stop: Stop) -> Results:
+    with client:
+        exp = client.scatter(work.exp, broadcast=True)
+        futures = {
+            client.submit(run_task, exp, work.fov_deg, task, *work.poses(task), pure=False): task
+            for task in todo
+        }
+        try:
+            yield from _as_done(futures, stop)
+        finally:
+            client.cancel([future for future in futures if not future.done()])
 
 
 def run_sweep(
     exp: Experiment,
     sweep: Sweep,
-    workers: int | None = None,
-    scheduler: str | None = None,
+    runner: Runner | None = None,
     on_done: Callable[[Task], None] | None = None,
+    stop: Stop = _never,
 ) -> pd.DataFrame:
     """The sweep's table (pandas.DataFrame): one row per run and feature set, runs in
-    order, sp first."""
-    import pandas as pd
-
+    order, sp first; with ``runner`` (default one local worker per CPU). Stopped early, it
+    holds the chunks that finished (``complete`` says whether all did)."""
     exp = sweep_experiment(exp, sweep)
     t, tu = sample_poses(sweep)
-    workers = workers or os.cpu_count() or 1
-    if scheduler is not None:
-        runner = dask_runner(exp, sweep, t, tu, scheduler)
-    else:
-        runner = local_runner(exp, sweep, t, tu, workers)
+    runner = runner or local_runner(os.cpu_count() or 1)
     parts: dict[str, dict[int, dict[str, Array]]] = {f: {} for f in SETS}
-    for task, result in runner(tasks(sweep)):
+    for task, result in runner(Work(exp, sweep.fov_deg, t, tu), tasks(sweep), stop):
         parts[task.features][task.start] = result
         if on_done is not None:
             on_done(task)
-    poses = {
-        "run": np.arange(sweep.n),
-        **{name: t[:, i] for i, name in enumerate(("tx", "ty", "tz"))},
-        **{name: tu[:, i] for i, name in enumerate(("tux", "tuy", "tuz"))},
-        "angle_deg": np.degrees(np.linalg.norm(tu, axis=1)),
-        "translation_m": np.linalg.norm(t, axis=1),
-    }
+    return _table(t, tu, parts)
+
+
+def complete(df: pd.DataFrame, sweep: Sweep) -> bool:
+    """Whether ``df`` holds every run of ``sweep``."""
+    return len(df) == len(SETS) * sweep.n
+
+
+def _table(t: Array, tu: Array, parts: dict[str, dict[int, dict[str, Array]]]) -> pd.DataFrame:
+    import pandas as pd
+
     frames = []
     for features in SETS:
-        chunks = [parts[features][start] for start in sorted(parts[features])]
+        starts = sorted(parts[features])
+        chunks = [parts[features][start] for start in starts]
+        if not chunks:
+            continue
+        runs = np.concatenate(
+            [start + np.arange(len(c["steps"])) for start, c in zip(starts, chunks, strict=True)]
+        )
         c = {key: np.concatenate([chunk[key] for chunk in chunks]) for key in chunks[0]}
-        frame = pd.DataFrame({**poses, "outcome": c["outcome"]})
-        for key in ("steps", "final_error", "final_translation_m", "final_rotation_deg"):
-            frame[key] = c[key]
+        poses = {
+            **{name: t[runs, i] for i, name in enumerate(("tx", "ty", "tz"))},
+            **{name: tu[runs, i] for i, name in enumerate(("tux", "tuy", "tuz"))},
+            "angle_deg": np.degrees(np.linalg.norm(tu[runs], axis=1)),
+            "translation_m": np.linalg.norm(t[runs], axis=1),
+        }
+        frame = pd.DataFrame({"run": runs, **poses, **c})
         frame.insert(1, "features", features)
-        frames.append(frame)
+        frames.append(frame[list(COLUMNS)])
+    if not frames:
+        return pd.DataFrame(columns=list(COLUMNS))
     return pd.concat(frames, ignore_index=True)

@@ -1,53 +1,132 @@
 """``replicate sweep EXPERIMENT``: the convergence domain of s_sp against s_pp (docs/sweep.md).
 
-Bad input (a non-positive count or bound, a robot experiment, an unreachable Dask
-scheduler) is one line on stderr and exit code 2 (``UsageError``).
+Bad input (an option out of its stated range, a robot experiment, an output that must not
+or cannot be written, a Dask scheduler that cannot be reached, does not answer or has no
+worker) is one line on stderr and exit code 2 (``UsageError``), before anything runs.
+SIGINT or SIGTERM stops the sweep within a fraction of a second: the runs finished are
+written as a partial table (``sweep_report.partial_path``), exit code 130 or 143.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
+import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from replicate.cli import Interrupts, workers
 from replicate.errors import UsageError
-from replicate.experiments import resolve
-from replicate.sweep import DEFAULT_CHUNK, DEFAULT_FOV_DEG, Sweep, run_sweep, sweep_experiment
+from replicate.experiments import Experiment, resolve
+from replicate.sweep import (
+    DEFAULT_CHUNK,
+    DEFAULT_CONNECT_TIMEOUT_S,
+    DEFAULT_FOV_DEG,
+    MAX_CHUNK,
+    MAX_CONNECT_TIMEOUT_S,
+    MAX_N,
+    MAX_TRANSLATION_M,
+    SETS,
+    Runner,
+    Scheduler,
+    Sweep,
+    complete,
+    connect,
+    local_runner,
+    run_sweep,
+    sweep_experiment,
+)
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from replicate import sweep_report
 
     sweep = Sweep(
         args.n, args.seed, args.max_angle, args.max_translation, args.fov_deg,
         args.singular_cond, args.max_cond_lv, args.chunk,
     )  # fmt: skip
-    if args.workers is not None and args.workers <= 0:
-        raise UsageError(f"--workers must be a positive number of processes, got {args.workers}")
+    scheduler = _scheduler(args)
     exp = sweep_experiment(resolve(args.experiment), sweep)
     out = args.out or Path("sweeps") / f"{exp.name}.parquet"
-    start = time.perf_counter()
-    with tqdm(
-        total=2 * sweep.n, desc=f"sweep {exp.name}", unit="run", disable=args.quiet or None
-    ) as bar:
-        df = run_sweep(
-            exp,
-            sweep,
-            args.workers,
-            args.scheduler,
-            lambda task: bar.update(task.stop - task.start),
+    sweep_report.check_outputs(out, [Path(args.experiment)], args.force)
+    try:
+        runner = (
+            connect(scheduler) if scheduler else local_runner(args.workers or os.cpu_count() or 1)
         )
-    elapsed = time.perf_counter() - start
-    sweep_report.write_table(df, out, exp.name, sweep)
-    png = out.with_suffix(".png")
+    except KeyboardInterrupt:
+        print("replicate: interrupted while connecting to the scheduler: nothing run",
+              file=sys.stderr)  # fmt: skip
+        return 128 + signal.SIGINT
+    with Interrupts() as interrupts:
+        start = time.perf_counter()
+        df = _run(exp, sweep, runner, interrupts, args.quiet)
+        if not complete(df, sweep):
+            return _stopped(df, out, exp.name, sweep, interrupts)
+        _report(df, out, exp.name, sweep, time.perf_counter() - start)
+    return 0 if interrupts.received is None else 128 + interrupts.received
+
+
+def _scheduler(args: argparse.Namespace) -> Scheduler | None:
+    """The Dask scheduler of --scheduler, checked, not yet reached."""
+    if args.scheduler is None:
+        return None
+    if args.workers is not None:
+        raise UsageError(
+            "--workers sets local processes; a Dask cluster (--scheduler) has its own "
+            "workers: drop one of the two"
+        )
+    return Scheduler(args.scheduler, args.connect_timeout)
+
+
+def _run(
+    exp: Experiment, sweep: Sweep, runner: Runner, stop: Interrupts, quiet: bool
+) -> pd.DataFrame:
+    """The sweep's table, a progress bar on stderr meanwhile (unless ``quiet``)."""
+    from tqdm import tqdm
+
+    with tqdm(
+        total=len(SETS) * sweep.n, desc=f"sweep {exp.name}", unit="run", disable=quiet or None
+    ) as bar:
+        return run_sweep(exp, sweep, runner, lambda task: bar.update(task.stop - task.start), stop)
+
+
+def _stopped(df: pd.DataFrame, out: Path, name: str, sweep: Sweep, interrupts: Interrupts) -> int:
+    """Writes the runs an interrupted sweep finished as its partial table; 128 + signal."""
+    from replicate import sweep_report
+
+    assert interrupts.received is not None  # a sweep stops early only when told to
+    code = 128 + interrupts.received
+    if df.empty:
+        print(f"replicate: {interrupts()} before any chunk finished: nothing written",
+              file=sys.stderr)  # fmt: skip
+        return code
+    path = sweep_report.partial_path(out)
+    sweep_report.write_table(df, path, name, sweep, interrupts())
+    done = " and ".join(f"{(df['features'] == f).sum():,} s_{f}" for f in SETS)
+    print(
+        f"replicate: {interrupts()}: stopped after {done} runs of {sweep.n:,} each; they are "
+        f"in {path}, marked partial (no plot, no summary)",
+        file=sys.stderr,
+    )
+    return code
+
+
+def _report(df: pd.DataFrame, out: Path, name: str, sweep: Sweep, elapsed: float) -> None:
+    """The table, its plot and the summary of a complete sweep."""
+    from replicate import sweep_report
+
+    sweep_report.write_table(df, out, name, sweep)
+    png = sweep_report.plot_path(out)
     sweep_report.plot(df, sweep, png)
     print(sweep_report.summary(df, sweep))
     steps = int(df["steps"].sum())
     print(f"\n{steps:,} control steps in {elapsed:.1f} s ({steps / elapsed:,.0f} steps/s)")
     print(f"table {out}\nplot  {png}")
-    return 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,11 +136,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Runs both feature sets of a free-camera experiment (its scene, desired "
         "pose, gain, dt and stopping rules) from N initial poses drawn around the desired "
         "pose, classifies every run, writes a Parquet table and a PNG plot beside it, and "
-        "prints the success rates by displacement size (docs/sweep.md).",
+        "prints the success rates by displacement size (docs/sweep.md). Ctrl-C or SIGTERM "
+        "stops it and keeps the runs finished in <out stem>.partial.parquet.",
     )
     p.add_argument("experiment", help="a free-camera experiment: A1..A7 or a .toml file")
-    p.add_argument("--n", type=int, default=1000, help="initial poses (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the poses (default 0)")
+    p.add_argument("--n", type=int, default=1000, help=f"initial poses, 1 to {MAX_N:,} "
+                   "(default 1000)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="seed of the poses, 0 to 2**63-1 "
+                   "(default 0)")  # fmt: skip
     p.add_argument(
         "--max-angle",
         type=float,
@@ -69,38 +151,65 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="largest rotation angle, deg, in (0, 180] (default 90)",
     )
     p.add_argument(
-        "--max-translation", type=float, default=0.5, help="largest translation, m (default 0.5)"
+        "--max-translation",
+        type=float,
+        default=0.5,
+        help=f"largest translation, m, in (0, {MAX_TRANSLATION_M:g}] (default 0.5)",
     )
     p.add_argument(
         "--fov-deg",
         type=float,
         default=DEFAULT_FOV_DEG,
-        help="full field of view, deg: a point farther than half of it from the "
+        help="full field of view, deg, in (0, 360]: a point farther than half of it from the "
         "optical axis is lost (default 180: only points behind the camera)",
     )
     p.add_argument(
         "--singular-cond",
         type=float,
-        help="singular when cond(Lhat) exceeds this (default: the experiment's)",
+        help="singular when cond(Lhat) exceeds this, in (0, 1e16] (default: the experiment's)",
     )
     p.add_argument(
         "--max-cond-lv",
         type=float,
-        help="s_sp: singular when cond(L_v) exceeds this (default: the experiment's, "
-        "none for A1..A7)",
+        help="s_sp: singular when cond(L_v) exceeds this, in (0, 1e16] (default: the "
+        "experiment's, none for A1..A7)",
     )
-    p.add_argument("--out", type=Path, help="the table (default sweeps/<experiment>.parquet)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: one per CPU)")
+    p.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        help="the table, a .parquet name (default sweeps/<experiment>.parquet); the plot "
+        "goes beside it as .png",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite existing --out files that are not outputs of replicate sweep",
+    )
+    p.add_argument(
+        "-w", "--workers", type=workers,
+        help="local worker processes, 1 to 4 per CPU (default: one per CPU; 1 runs in this "
+        "process)",
+    )  # fmt: skip
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)",
     )
     p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=DEFAULT_CONNECT_TIMEOUT_S,
+        metavar="SECONDS",
+        help="--scheduler: how long to wait for the scheduler to answer and have a worker, "
+        f"in (0, {MAX_CONNECT_TIMEOUT_S:g}] (default {DEFAULT_CONNECT_TIMEOUT_S:g})",
+    )
+    p.add_argument(
         "--chunk",
         type=int,
         default=DEFAULT_CHUNK,
-        help=f"runs per task (default {DEFAULT_CHUNK}); results do not depend on it",
+        help=f"runs per task, 1 to {MAX_CHUNK:,} (default {DEFAULT_CHUNK}); results do not "
+        "depend on it",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

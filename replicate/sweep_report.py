@@ -4,6 +4,8 @@ metadata, success rates of s_sp and s_pp by displacement size, and their plot.""
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
 
@@ -23,23 +25,127 @@ from replicate.status import (
 from replicate.sweep import OUTCOMES, SETS, Sweep
 
 METADATA_KEY = b"replicate.sweep"
+SOFTWARE = "replicate sweep"
+"""The PNG plot's Software text: what marks a PNG as this tool's output."""
+PNG_TEXT = {"Software": SOFTWARE}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def write_table(df: pd.DataFrame, path: Path, experiment: str, sweep: Sweep) -> None:
-    """The table as Parquet, the experiment and sweep parameters under METADATA_KEY."""
+def plot_path(table: Path) -> Path:
+    """The plot beside the table: <table>.png."""
+    return table.with_suffix(".png")
+
+
+def partial_path(table: Path) -> Path:
+    """Where an interrupted sweep writes the runs it finished: <stem>.partial.parquet."""
+    return table.with_name(f"{table.stem}.partial{table.suffix}")
+
+
+def _temporary(path: Path) -> Path:
+    """Where ``path`` is written before it is renamed onto ``path``."""
+    return path.with_name(f"{path.name}.tmp")
+
+
+def write_table(
+    df: pd.DataFrame, path: Path, experiment: str, sweep: Sweep, interrupted: str | None = None
+) -> None:
+    """The table as Parquet, the experiment and sweep parameters under METADATA_KEY, and
+    ``partial`` (with the reason it was ``interrupted``) when it lacks runs. Written beside
+    ``path`` and renamed onto it: ``path`` is never a half-written table."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pandas(df, preserve_index=False)
-    meta = {"experiment": experiment, "version": __version__, **vars(sweep)}
+    meta = {
+        "experiment": experiment,
+        "version": __version__,
+        **vars(sweep),
+        "partial": interrupted is not None,
+        "interrupted": interrupted,
+    }
     table = table.replace_schema_metadata(
         {**(table.schema.metadata or {}), METADATA_KEY: json.dumps(meta).encode()}
     )
+    _write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def _write(path: Path, write: Callable[[Path], None]) -> None:
+    """``write(tmp)``, then ``tmp`` renamed onto ``path``; OS errors as UsageErrors."""
+    tmp = _temporary(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, path)
+        write(tmp)
+        os.replace(tmp, path)
     except OSError as exc:
+        tmp.unlink(missing_ok=True)
         raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
+
+
+def check_outputs(table: Path, inputs: list[Path], force: bool = False) -> None:
+    """Refuses, before anything runs and creating nothing, a table path that must not or
+    cannot be written, with its plot and its partial table: not a .parquet name, one of the
+    ``inputs``, a directory, an existing file that is not this tool's output (``force``
+    overwrites it), a read-only file, a parent that is a file or not writable, a name too
+    long for the file system."""
+    if table.suffix != ".parquet":
+        raise UsageError(
+            f"--out {table}: the table's name must end in .parquet (the plot goes beside it, "
+            "as .png); choose another --out"
+        )
+    for path in (table, plot_path(table), partial_path(table)):
+        try:
+            problem = _problem(path, inputs, force)
+        except OSError as exc:  # a name too long, a symbolic-link loop, ...
+            problem = (exc.strerror or str(exc)).lower()
+        if problem:
+            raise UsageError(f"cannot write {path}: {problem}; choose another --out")
+
+
+def _problem(path: Path, inputs: list[Path], force: bool) -> str | None:
+    """What stops ``path`` being written as this tool's output, or None."""
+    if any(path.exists() and source.exists() and path.samefile(source) for source in inputs):
+        return "it is an input of this sweep"
+    if path.is_dir():
+        return "it is a directory"
+    if path.exists() or path.is_symlink():
+        if not path.is_file():
+            return "it is not a regular file"
+        if not os.access(path, os.W_OK):
+            return "the file is read-only"
+        if not force and not is_ours(path):
+            return "it exists and is not an output of replicate sweep (add --force to overwrite it)"
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        return f"{folder} is not a directory"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"{folder} is not writable"
+    if len(_temporary(path).name.encode()) > _name_max(folder):
+        return "its name is too long for the file system"
+    return None
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
+
+
+def is_ours(path: Path) -> bool:
+    """Whether ``path`` is a table (Parquet with METADATA_KEY) or a plot (PNG whose Software
+    text is SOFTWARE) written by this tool."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(4096)
+        if head.startswith(PNG_MAGIC):
+            return b"tEXtSoftware\x00" + SOFTWARE.encode() in head
+        import pyarrow.parquet as pq
+
+        return METADATA_KEY in (pq.read_schema(path).metadata or {})
+    except Exception:  # any unreadable or foreign file: not ours
+        return False
 
 
 def read_parameters(path: Path) -> dict:
@@ -131,8 +237,6 @@ def plot(df: pd.DataFrame, sweep: Sweep, path: Path) -> None:
     )
     fig.tight_layout()
     try:
-        fig.savefig(path, dpi=120)
-    except OSError as exc:
-        raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
+        _write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png", metadata=PNG_TEXT))
     finally:
         plt.close(fig)

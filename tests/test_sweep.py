@@ -1,6 +1,8 @@
 """``replicate sweep``: the sampled poses, the outcome classes, the same table whoever runs
-the chunks (this process, worker processes, a Dask cluster), and bad input."""
+the chunks (this process, worker processes, a Dask cluster), and bad options (more hostile
+cases, outputs, schedulers and signals, in test_sweep_hostile.py)."""
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -8,10 +10,20 @@ import pandas as pd
 import pytest
 from helpers import assert_usage_error, replicate
 
+from replicate.cli import main
 from replicate.errors import UsageError
 from replicate.experiments import EXPERIMENTS_DIR, load, resolve
 from replicate.status import final_status
-from replicate.sweep import OUTCOMES, Sweep, run_sweep, sample_poses, sweep_experiment
+from replicate.sweep import (
+    OUTCOMES,
+    Scheduler,
+    Sweep,
+    connect,
+    local_runner,
+    run_sweep,
+    sample_poses,
+    sweep_experiment,
+)
 from replicate.sweep_report import read_parameters
 
 COLUMNS = [
@@ -59,18 +71,20 @@ def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
     from distributed import LocalCluster
 
     exp, sweep = load(fast), Sweep(24, 1, 120.0, 1.0, chunk=8)
-    local = run_sweep(exp, sweep, workers=1)
+    local = run_sweep(exp, sweep, local_runner(1))
     assert list(local.columns[: len(COLUMNS) - 3]) == COLUMNS[: len(COLUMNS) - 3]
     assert set(COLUMNS) <= set(local.columns)
     assert len(local) == 48 and list(local["features"].unique()) == ["sp", "pp"]
     assert set(local["outcome"]) <= set(OUTCOMES)
     assert {"converged", "other_minimum", "lost_feature"} <= set(local["outcome"])
-    pd.testing.assert_frame_equal(local, run_sweep(exp, sweep, workers=2))
-    pd.testing.assert_frame_equal(local, run_sweep(exp, Sweep(24, 1, 120.0, 1.0, chunk=24), 1))
+    pd.testing.assert_frame_equal(local, run_sweep(exp, sweep, local_runner(2)))
+    whole = Sweep(24, 1, 120.0, 1.0, chunk=24)
+    pd.testing.assert_frame_equal(local, run_sweep(exp, whole, local_runner(1)))
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
-    ) as cluster:
-        on_dask = run_sweep(exp, sweep, scheduler=cluster.scheduler_address)
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+        protocol="tcp", host="127.0.0.1",
+    ) as cluster:  # fmt: skip
+        on_dask = run_sweep(exp, sweep, connect(Scheduler(cluster.scheduler_address)))
     pd.testing.assert_frame_equal(local, on_dask)
 
 
@@ -100,25 +114,73 @@ def test_sweep_writes_the_table_the_plot_and_the_summary(fast, tmp_path):
 
 
 BAD = {
-    "zero poses": (["--n", "0"], "--n must be a positive"),
-    "negative poses": (["--n", "-5"], "--n must be a positive"),
-    "zero angle": (["--max-angle", "0"], "--max-angle"),
+    "zero poses": (["--n", "0"], "--n must be a number of poses in [1, 1,000,000], got 0"),
+    "negative poses": (["--n", "-5"], "--n must be a number of poses"),
+    "a billion poses": (["--n", "1000000000"], "in [1, 1,000,000], got 1000000000"),
+    "negative seed": (["--seed", "-1"], "--seed must be an integer in [0, 2**63 - 1]"),
+    "seed beyond 64 bits": (["--seed", str(2**64)], "--seed must be an integer"),
+    "zero angle": (["--max-angle", "0"], "--max-angle must be in (0, 180] deg, got 0.0"),
     "angle above 180": (["--max-angle", "200"], "--max-angle"),
-    "negative translation": (["--max-translation", "-1"], "--max-translation"),
-    "zero field of view": (["--fov-deg", "0"], "--fov-deg"),
-    "zero workers": (["--workers", "0"], "--workers"),
-    "zero chunk": (["--chunk", "0"], "--chunk"),
+    "angle not a number": (["--max-angle", "nan"], "--max-angle must be in (0, 180] deg, got nan"),
+    "negative translation": (["--max-translation", "-1"], "--max-translation must be in (0, 10]"),
+    "infinite translation": (["--max-translation", "inf"], "(0, 10] m, got inf"),
+    "translation not a number": (["--max-translation", "nan"], "--max-translation"),
+    "zero field of view": (["--fov-deg", "0"], "--fov-deg must be in (0, 360] deg"),
+    "infinite field of view": (["--fov-deg", "inf"], "--fov-deg must be in (0, 360] deg"),
+    "field of view not a number": (["--fov-deg", "nan"], "--fov-deg"),
+    "infinite cond bound": (["--singular-cond", "inf"], "--singular-cond must be in (0, 1e+16]"),
+    "negative cond(L_v) bound": (["--max-cond-lv", "-1"], "--max-cond-lv must be in (0, 1e+16]"),
+    "zero workers": (["--workers", "0"], "--workers: expected an integer from 1 to"),
+    "a thousand workers": (["--workers", "1000"], "--workers: expected an integer from 1 to"),
+    "zero chunk": (["--chunk", "0"], "--chunk must be a number of runs in [1, 100,000]"),
+    "huge chunk": (["--chunk", "1000000"], "--chunk must be a number of runs"),
     "not a number": (["--n", "many"], "invalid int value"),
     "unreachable scheduler": (["--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask"),
+    "tls scheduler": (["--scheduler", "tls://127.0.0.1:8786"], "tls:// needs the cluster's"),
+    "other protocol": (["--scheduler", "ws://127.0.0.1:8786"], "takes a Dask scheduler's tcp://"),
+    "port out of range": (["--scheduler", "tcp://127.0.0.1:99999"], "tcp://HOST:PORT"),
+    "zero connect timeout": (
+        ["--scheduler", "127.0.0.1:9", "--connect-timeout", "0"],
+        "--connect-timeout must be in (0, 600] s",
+    ),
+    "infinite connect timeout": (
+        ["--scheduler", "127.0.0.1:9", "--connect-timeout", "inf"],
+        "--connect-timeout",
+    ),
+    "workers and scheduler": (
+        ["--scheduler", "127.0.0.1:9", "--workers", "2"],
+        "a Dask cluster (--scheduler) has its own workers",
+    ),
+    "table named .png": (["--out", "x.png"], "the table's name must end in .parquet"),
 }
 
 
+def sweep_in_process(capsys, *args: str) -> subprocess.CompletedProcess:
+    """``replicate sweep ARGS`` in this process (bad input returns before anything runs),
+    as a finished process for helpers.assert_usage_error."""
+    capsys.readouterr()
+    try:
+        code = main(["sweep", *args])
+    except SystemExit as exc:  # argparse's errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(["replicate", "sweep", *args], code, out, err)
+
+
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_input_is_one_line_and_exit_2(tmp_path, case):
+def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, case):
     args, message = BAD[case]
-    result = replicate("sweep", "A1", *args, "--quiet", cwd=tmp_path)
-    assert_usage_error(result, message)
-    assert not (tmp_path / "sweeps").exists()
+    monkeypatch.chdir(tmp_path)
+    assert_usage_error(sweep_in_process(capsys, "A1", *args, "--quiet"), message)
+    assert list(tmp_path.iterdir()) == []  # nothing created
+
+
+def test_bad_input_from_the_command_line(tmp_path):
+    """The same contract from a fresh process: the options are checked before any pose is
+    drawn (a billion would need 22 GiB)."""
+    result = replicate("sweep", "A1", "--n", "1000000000", "--quiet", cwd=tmp_path)
+    assert_usage_error(result, "--n must be a number of poses in [1, 1,000,000]")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_robot_experiment_is_one_line_and_exit_2(tmp_path):
