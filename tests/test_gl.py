@@ -25,10 +25,10 @@ from replicate.rendering import (
     renderer_for,
 )
 from replicate.rendering import gl as gl_module
+from replicate.robots.viper850 import URDF_PATH
 from replicate.vision import detect_dots
 
 TESTS = Path(__file__).resolve().parent
-VIPER_URDF = str(TESTS.parent / "urdf" / "viper850.urdf")
 
 needs_gl = pytest.mark.skipif(
     gl_module.unavailable() is not None, reason=f"no OpenGL: {gl_module.unavailable()}"
@@ -95,7 +95,7 @@ def robot_scene() -> tuple[int, np.ndarray]:
     """The Viper, bent, and the target, seen from the side: boxes, cylinders and meshes."""
     cid = connect()
     load_target(cid, pose([0.6, 0.0, -0.2], [0, 0, 0]))
-    robot = p.loadURDF(VIPER_URDF, useFixedBase=True, physicsClientId=cid)
+    robot = p.loadURDF(str(URDF_PATH), useFixedBase=True, physicsClientId=cid)
     for j, q in enumerate([0.3, -1.0, 2.0, 0.2, 1.0, 0.5]):
         p.resetJointState(robot, j, q, physicsClientId=cid)
     eye, aim = np.array([1.8, -1.2, 0.8]), np.array([0.2, 0.0, 0.1])
