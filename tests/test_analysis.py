@@ -23,6 +23,7 @@ from replicate.analysis.load import read_messages, read_metadata
 from replicate.analysis.plots import figure
 from replicate.cli import main
 from replicate.errors import UsageError
+from replicate.log import partial
 from replicate.status import Status, final_status
 
 
@@ -179,8 +180,10 @@ def test_a_cut_log_plots_what_it_recovered(shipped_runs, tmp_path, capsys):
 
 
 def test_a_killed_run_leaves_a_log_that_loads(tmp_path):
-    """B1 writes a chunk every few steps; killed in mid-run, its log has no footer."""
+    """B1 writes a chunk every few steps; killed in mid-run, its log (still at
+    ``killed.mcap.partial``) has no footer."""
     log = tmp_path / "killed.mcap"
+    writing = partial(log)
     proc = subprocess.Popen(
         [sys.executable, "-m", "replicate.cli", "run", "1", "--quiet", "--out", str(log)],
         stdout=subprocess.DEVNULL,
@@ -188,13 +191,13 @@ def test_a_killed_run_leaves_a_log_that_loads(tmp_path):
     )
     deadline = time.monotonic() + 120
     while proc.poll() is None and time.monotonic() < deadline:
-        if log.exists() and log.stat().st_size > 200_000:
+        if writing.exists() and writing.stat().st_size > 200_000:
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    loaded = load_log(log)
+    loaded = load_log(writing)
     row = analyze(loaded)
     assert loaded.truncated and loaded.messages > 0 and row["outcome"] == "truncated"
     assert row["experiment"] == "B1" and row["steps"] > 0
