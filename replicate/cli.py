@@ -30,7 +30,7 @@ from replicate.features import FEATURE_SETS
 from replicate.log import check_output
 from replicate.parallel import Job, run_jobs
 from replicate.platforms import PLATFORMS
-from replicate.platforms.arm_config import RENDERERS
+from replicate.renderers import RENDERERS
 from replicate.screen import summary_lines
 
 EXIT_USAGE = 2

@@ -12,6 +12,7 @@ interrupted, its log closed, and no worker is left behind.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -37,9 +38,12 @@ class Job:
 _STOP: Any = None  # the worker's shared stop event
 
 
-def _init_worker(stop: Any) -> None:
+def _init_worker(stop: Any, threads: int) -> None:
+    """A worker: its stop event, no signals of its own, and llvmpipe's rasteriser threads
+    (OpenGL on the CPU) shared out among the workers instead of one per core each."""
     global _STOP
     _STOP = stop
+    os.environ.setdefault("LP_NUM_THREADS", str(threads))
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
@@ -70,9 +74,13 @@ def run_jobs(
                 return
         return
     context = multiprocessing.get_context("spawn")
+    count = min(workers, len(jobs))
     stop = context.Event()
     with ProcessPoolExecutor(
-        min(workers, len(jobs)), mp_context=context, initializer=_init_worker, initargs=(stop,)
+        count,
+        mp_context=context,
+        initializer=_init_worker,
+        initargs=(stop, max(1, (os.cpu_count() or 1) // count)),
     ) as pool:
         futures = [pool.submit(_run_job, job) for job in jobs]
         for job, future in zip(jobs, futures, strict=True):

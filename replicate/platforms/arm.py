@@ -228,7 +228,11 @@ def build(exp: Experiment) -> Built:
             f"initial pose: {exc} of the initial image; choose a pose that sees all points"
         ) from None
     config: ArmConfig = exp.platform_config
-    platform = Arm(exp, renderer_for(exp.camera, config.supersampling, config.renderer))
+    try:
+        renderer = renderer_for(exp.camera, config.supersampling, config.renderer)
+    except RuntimeError as exc:  # renderer "gl" forced where OpenGL cannot start
+        raise ExperimentError(f"vision.renderer: {exc}; or choose renderer auto or tiny") from None
+    platform = Arm(exp, renderer)
 
     def sensor_from(obs: Observation) -> ImageSensor:
         expected = exp.camera.project(obs.points_c)  # the user's initial click

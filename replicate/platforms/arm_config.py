@@ -14,6 +14,7 @@ import numpy as np
 
 from replicate.config import ExperimentError, Pose, Table
 from replicate.geometry import Array
+from replicate.renderers import RENDERERS
 from replicate.robots import ROBOTS
 
 if TYPE_CHECKING:
@@ -24,8 +25,6 @@ ARM_MODES = ("dynamic", "kinematic")
 MAX_SUPERSAMPLING = 8
 MAX_RENDERED_PX = 8192  # the supersampled image's width and height
 MAX_SUBSTEPS = 1000  # physics steps per control period
-RENDERERS = ("auto", "gl", "tiny")
-"""vision.renderer: OpenGL where an EGL context can be made ("auto"), or forced."""
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 from replicate.bullet import p
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
+from replicate.renderers import RENDERERS
 from replicate.rendering.fisheye import FisheyeRenderer
 from replicate.rendering.perspective import PerspectiveRenderer
 from replicate.shipped import URDF_DIR
@@ -41,13 +42,6 @@ class Renderer(Protocol):
     camera: CameraModel
 
     def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]: ...
-
-
-RENDERERS = ("auto", "gl", "tiny")
-"""The renderers by name: OpenGL through EGL (``gl``), pybullet's TinyRenderer (``tiny``), or
-OpenGL when an EGL context can be created and TinyRenderer otherwise (``auto``; setting the
-environment variable REPLICATE_NO_GL to a non-empty value makes it choose TinyRenderer, as
-on a machine without EGL; ``gl`` asked for by name is not affected)."""
 
 
 def renderer_for(camera: CameraModel, supersampling: int = 2, kind: str = "auto") -> Renderer:
