@@ -23,9 +23,10 @@ import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from functools import partial
+from itertools import islice
 from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
@@ -48,8 +49,8 @@ OUTCOMES = tuple(str(s) for s in Status if s not in (Status.JOINT_LIMIT, Status.
 DEFAULT_FOV_DEG = 180.0  # the half-space in front of the camera: the paper's unbounded image
 DEFAULT_CHUNK = 2500
 SETS = ("sp", "pp")
-MAX_N = 1_000_000  # poses: 2 million runs, a table of about 250 MB
-MAX_TRANSLATION_M = 10.0  # twenty times the A-series scene's depth
+MAX_N = 1_000_000  # poses: 2 million runs, a table of about 250 MB in memory
+MAX_TRANSLATION_M = 10.0  # four times the A-series camera-target distance (2.65 m)
 MAX_CHUNK = 100_000  # runs per task: about 250 MB of batch arrays per worker
 MAX_SEED = 2**63 - 1  # as an experiment file's seed
 COND_RANGE = f"in (0, {MAX_COND:g}]"
@@ -57,6 +58,7 @@ DEFAULT_CONNECT_TIMEOUT_S = 10.0
 MAX_CONNECT_TIMEOUT_S = 600.0
 DASK_PORT = 8786  # a Dask scheduler's port when the address names none
 POLL_S = 0.05  # how often a running sweep looks for finished chunks and for stop()
+IN_FLIGHT_PER_WORKER = 2  # tasks submitted and not done, per worker (thread on Dask)
 COLUMNS = (
     "run", "features", "tx", "ty", "tz", "tux", "tuy", "tuz", "angle_deg", "translation_m",
     "outcome", "steps", "final_error", "final_translation_m", "final_rotation_deg",
@@ -225,12 +227,12 @@ def _in_workers(workers: int, work: Work, todo: list[Task], stop: Stop) -> Resul
     pool = ProcessPoolExecutor(
         min(workers, len(todo)), initializer=_worker_start, initargs=(os.getpid(),)
     )
+
+    def submit(task: Task) -> Future:
+        return pool.submit(run_task, work.exp, work.fov_deg, task, *work.poses(task))
+
     try:
-        futures = {
-            pool.submit(run_task, work.exp, work.fov_deg, task, *work.poses(task)): task
-            for task in todo
-        }
-        yield from _as_done(futures, stop)
+        yield from _as_done(submit, todo, IN_FLIGHT_PER_WORKER * workers, stop)
     finally:
         _kill(pool)
 
@@ -260,12 +262,18 @@ def _kill(pool: ProcessPoolExecutor) -> None:
     pool.shutdown()
 
 
-def _as_done(futures: dict[Any, Task], stop: Stop) -> Results:
-    """Each future's task and result as it finishes (``concurrent.futures`` or Dask
-    futures), until all are done or ``stop()``; a future that failed because a worker was
-    stopped by the same signal ends the iteration instead of raising."""
-    pending = dict(futures)
-    while pending and not stop():
+def _as_done(submit: Callable[[Task], Any], todo: list[Task], window: int, stop: Stop) -> Results:
+    """Submits the tasks, at most ``window`` under way at a time, and yields each one's
+    task and result as it finishes (``concurrent.futures`` or Dask futures), until all are
+    done or ``stop()``; a future that failed because a worker was stopped by the same
+    signal ends the iteration instead of raising."""
+    waiting = iter(todo)
+    pending: dict[Any, Task] = {}
+    while not stop():
+        for task in islice(waiting, window - len(pending)):
+            pending[submit(task)] = task
+        if not pending:
+            return
         done = [future for future in pending if future.done()]
         for future in done:
             task = pending.pop(future)
@@ -382,16 +390,14 @@ def _unreachable(scheduler: Scheduler, why: str) -> UsageError:
 
 
 def _on_dask(client: Client, work: Work, todo: list[Task], stop: Stop) -> Results:
-    with client:
+    with client:  # closing it, the scheduler forgets the tasks not done
         exp = client.scatter(work.exp, broadcast=True)
-        futures = {
-            client.submit(run_task, exp, work.fov_deg, task, *work.poses(task), pure=False): task
-            for task in todo
-        }
-        try:
-            yield from _as_done(futures, stop)
-        finally:
-            client.cancel([future for future in futures if not future.done()])
+
+        def submit(task: Task) -> Any:
+            return client.submit(run_task, exp, work.fov_deg, task, *work.poses(task), pure=False)
+
+        window = IN_FLIGHT_PER_WORKER * sum(client.nthreads().values())
+        yield from _as_done(submit, todo, window, stop)
 
 
 def run_sweep(

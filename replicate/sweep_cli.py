@@ -53,14 +53,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     scheduler = _scheduler(args)
     exp = sweep_experiment(resolve(args.experiment), sweep)
     out = args.out or Path("sweeps") / f"{exp.name}.parquet"
-    sweep_report.check_outputs(out, [Path(args.experiment)], args.force)
-    try:
-        runner = (
-            connect(scheduler) if scheduler else local_runner(args.workers or os.cpu_count() or 1)
-        )
-    except KeyboardInterrupt:
-        print("replicate: interrupted while connecting to the scheduler: nothing run",
-              file=sys.stderr)  # fmt: skip
+    sweep_report.check_outputs(out, Path(args.experiment), args.force)
+    runner = _runner(scheduler, args.workers)
+    if runner is None:
         return 128 + signal.SIGINT
     with Interrupts() as interrupts:
         start = time.perf_counter()
@@ -81,6 +76,19 @@ def _scheduler(args: argparse.Namespace) -> Scheduler | None:
             "workers: drop one of the two"
         )
     return Scheduler(args.scheduler, args.connect_timeout)
+
+
+def _runner(scheduler: Scheduler | None, workers: int | None) -> Runner | None:
+    """The local workers' runner, or the Dask cluster's once reached; None if Ctrl-C
+    interrupted the connection (SIGTERM then ends the process: nothing has run)."""
+    if scheduler is None:
+        return local_runner(workers or os.cpu_count() or 1)
+    try:
+        return connect(scheduler)
+    except KeyboardInterrupt:
+        print("replicate: interrupted while connecting to the scheduler: nothing run",
+              file=sys.stderr)  # fmt: skip
+        return None
 
 
 def _run(

@@ -81,10 +81,10 @@ def _write(path: Path, write: Callable[[Path], None]) -> None:
         raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
 
 
-def check_outputs(table: Path, inputs: list[Path], force: bool = False) -> None:
+def check_outputs(table: Path, experiment: Path, force: bool = False) -> None:
     """Refuses, before anything runs and creating nothing, a table path that must not or
-    cannot be written, with its plot and its partial table: not a .parquet name, one of the
-    ``inputs``, a directory, an existing file that is not this tool's output (``force``
+    cannot be written, with its plot and its partial table: not a .parquet name, the
+    ``experiment`` file, a directory, an existing file that is not this tool's output (``force``
     overwrites it), a read-only file, a parent that is a file or not writable, a name too
     long for the file system."""
     if table.suffix != ".parquet":
@@ -94,17 +94,17 @@ def check_outputs(table: Path, inputs: list[Path], force: bool = False) -> None:
         )
     for path in (table, plot_path(table), partial_path(table)):
         try:
-            problem = _problem(path, inputs, force)
+            problem = _problem(path, experiment, force)
         except OSError as exc:  # a name too long, a symbolic-link loop, ...
             problem = (exc.strerror or str(exc)).lower()
         if problem:
             raise UsageError(f"cannot write {path}: {problem}; choose another --out")
 
 
-def _problem(path: Path, inputs: list[Path], force: bool) -> str | None:
+def _problem(path: Path, experiment: Path, force: bool) -> str | None:
     """What stops ``path`` being written as this tool's output, or None."""
-    if any(path.exists() and source.exists() and path.samefile(source) for source in inputs):
-        return "it is an input of this sweep"
+    if path.exists() and experiment.exists() and path.samefile(experiment):
+        return "it is this sweep's experiment file"
     if path.is_dir():
         return "it is a directory"
     if path.exists() or path.is_symlink():

@@ -81,7 +81,7 @@ def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
     whole = Sweep(24, 1, 120.0, 1.0, chunk=24)
     pd.testing.assert_frame_equal(local, run_sweep(exp, whole, local_runner(1)))
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0",
         protocol="tcp", host="127.0.0.1",
     ) as cluster:  # fmt: skip
         on_dask = run_sweep(exp, sweep, connect(Scheduler(cluster.scheduler_address)))
