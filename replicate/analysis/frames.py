@@ -15,14 +15,24 @@ names; docs/log-format.md lists the fields they come from):
 - ``/camera_calibration``: t, width, height, fx fy cx cy (px), distortion_model;
 - ``/image``: t, frame_id, format, bytes (the size of the encoded image; pixels not decoded);
 - any other channel, and any field a later version adds to these: its JSON flattened,
-  nested keys joined by ``_``, list items numbered.
+  nested keys joined by ``_``, list items numbered (at most ``MAX_COLUMNS`` columns).
 
 ``t`` is the message's own ``t`` where it has one, otherwise its log time (simulated, s).
+
+Every field these read is checked before it is kept: a message that is not a JSON object,
+a field missing, of another type (a string for a number, a number for a list), or of
+another length than the description says is a ``Foreign`` error naming the field. A
+``Table`` keeps a channel's rows in DataFrame pieces of ``PIECE_ROWS`` rows as they come,
+never the decoded messages.
 """
 
 from __future__ import annotations
 
+import json
+import math
+from array import array
 from collections.abc import Callable, Iterable, Sequence
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -36,6 +46,86 @@ POSE = ("tx", "ty", "tz", "tux", "tuy", "tuz")
 POSITION = ("X{i}", "Y{i}", "Z{i}")  # /camera_pose, point i in the camera frame
 PIXEL = ("u{i}", "v{i}")  # /points
 UNIT = ("ps{i}x", "ps{i}y", "ps{i}z")  # /points
+MAX_COLUMNS = 4096
+"""The most columns a channel's frame may have (a log of the paper's runs has at most 50)."""
+PIECE_ROWS = 1024
+"""Rows gathered before they become a DataFrame piece: what a Table holds as Python
+objects at any time."""
+MAX_TEXT = 4096
+"""The longest string a message field may hold (characters); an image's data excepted."""
+_NUMBER = {float, int}
+_DECODE = json.JSONDecoder().decode
+_MAX_INT = 2**63  # a larger integer is no number replicate writes
+
+
+class Foreign(ValueError):
+    """A message or metadata value that is not what replicate writes: the field, and what
+    is wrong with it."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"field {field!r} {problem}" if field else problem)
+
+
+def kind(value: Any) -> str:
+    """What a JSON value is, in words."""
+    names = {type(None): "null", bool: "a boolean", str: "a string", list: "a list"}
+    return names.get(type(value), "an object" if isinstance(value, dict) else "a number")
+
+
+def take(m: Row, key: str) -> Any:
+    """``m[key]``, removed from ``m`` (``Foreign`` when missing)."""
+    if key not in m:
+        raise Foreign(key, "is missing")
+    return m.pop(key)
+
+
+def number(value: Any, field: str, nullable: bool = False) -> float:
+    """``value`` as a float (NaN for a null where ``nullable``)."""
+    if value is None and nullable:
+        return math.nan
+    if type(value) not in _NUMBER or (type(value) is int and abs(value) >= _MAX_INT):
+        raise Foreign(field, f"is {kind(value)}, not a number")
+    return float(value)
+
+
+def integer(value: Any, field: str) -> int:
+    """``value``, an integer (a JSON number without a fraction)."""
+    if type(value) is not int or abs(value) >= _MAX_INT:
+        raise Foreign(field, f"is {kind(value)}, not an integer")
+    return value
+
+
+def text(value: Any, field: str, nullable: bool = False, longest: int = MAX_TEXT) -> str | None:
+    """``value``, a string of at most ``longest`` characters (or null where ``nullable``)."""
+    if not (isinstance(value, str) or (value is None and nullable)):
+        raise Foreign(field, f"is {kind(value)}, not a string")
+    if value is not None and len(value) > longest:
+        raise Foreign(field, f"is a string of {len(value)} characters, more than {longest}")
+    return value
+
+
+def numbers(value: Any, field: str, length: int | None = None) -> list[float]:
+    """``value``, a list of ``length`` numbers (any length for None), nulls as NaN."""
+    if type(value) is not list:
+        raise Foreign(field, f"is {kind(value)}, not a list of numbers")
+    if length is not None and len(value) != length:
+        raise Foreign(field, f"has {len(value)} items where the log's description says {length}")
+    types = set(map(type, value))
+    if types <= {float}:
+        return value
+    if not types <= {float, int, type(None)}:
+        bad = next(v for v in value if type(v) not in {float, int, type(None)})
+        raise Foreign(field, f"holds {kind(bad)}, not a number")
+    return [number(v, field, nullable=True) for v in value]
+
+
+def matrix(value: Any, field: str, rows: int, width: int) -> list[list[float]]:
+    """``value``, a list of ``rows`` lists of ``width`` numbers each."""
+    if type(value) is not list:
+        raise Foreign(field, f"is {kind(value)}, not a list of {rows} lists")
+    if len(value) != rows:
+        raise Foreign(field, f"has {len(value)} items where the log's description says {rows}")
+    return [numbers(row, field, width) for row in value]
 
 
 def named(field: str, names: Iterable[str]) -> list[str]:
@@ -48,98 +138,126 @@ def of_point(pattern: Sequence[str], i: int) -> list[str]:
     return [p.format(i=i) for p in pattern]
 
 
-def _numbers(names: Iterable[str], values: list[Any] | None) -> Row:
-    names = list(names)
-    if values is None:
-        return dict.fromkeys(names, np.nan)
-    return {n: np.nan if v is None else float(v) for n, v in zip(names, values, strict=True)}
+@cache
+def _named(field: str, names: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(named(field, names))
 
 
-def _per_point(pattern: Sequence[str], rows: list[list[float]], n_points: int) -> Row:
-    out: Row = {}
-    for i, row in zip(range(n_points), rows, strict=True):
-        out.update(_numbers(of_point(pattern, i), row))
-    return out
+@cache
+def _point_columns(pattern: tuple[str, ...], n_points: int) -> tuple[str, ...]:
+    return tuple(c for i in range(n_points) for c in of_point(pattern, i))
 
 
-# Each flattener pops the fields it names from the message; what is left (fields a later
-# version adds) is flattened generically.
+def _columns(m: Row, key: str, names: tuple[str, ...], nullable: bool = False) -> Row:
+    """The list of numbers ``m[key]`` under ``names`` (all NaN for a null where
+    ``nullable``)."""
+    value = take(m, key)
+    if value is None and nullable:
+        return dict.fromkeys(names, math.nan)
+    return dict(zip(names, numbers(value, key, len(names)), strict=True))
+
+
+def _per_point(m: Row, key: str, pattern: tuple[str, ...], n_points: int) -> Row:
+    rows = matrix(take(m, key), key, n_points, len(pattern))
+    return dict(zip(_point_columns(pattern, n_points), (x for r in rows for x in r), strict=True))
+
+
+def _step(m: Row) -> Row:
+    return {"t": number(take(m, "t"), "t"), "k": integer(take(m, "k"), "k")}
+
+
+# Each flattener takes the fields it names from the message, checked; what is left (fields
+# a later version adds) is flattened generically.
 
 
 def _servo(m: Row, d: RunDescription) -> Row:
-    cond = m.pop("cond_Lv")
     return {
-        "t": m.pop("t"),
-        "k": m.pop("k"),
-        **_numbers(named("s", d.labels), m.pop("s")),
-        **_numbers(named("s_star", d.labels), m.pop("s_star")),
-        **_numbers(named("e", d.labels), m.pop("e")),
-        **_numbers(VELOCITY, m.pop("v")),
-        "cond_Lv": np.nan if cond is None else cond,
-        "status": m.pop("status"),
+        **_step(m),
+        **_columns(m, "s", _named("s", d.labels), nullable=True),
+        **_columns(m, "s_star", _named("s_star", d.labels)),
+        **_columns(m, "e", _named("e", d.labels), nullable=True),
+        **_columns(m, "v", VELOCITY),
+        "cond_Lv": number(take(m, "cond_Lv"), "cond_Lv", nullable=True),
+        "status": text(take(m, "status"), "status", nullable=True),
     }
 
 
 def _camera_pose(m: Row, d: RunDescription) -> Row:
     return {
-        "t": m.pop("t"),
-        "k": m.pop("k"),
-        **_numbers(POSE, [*m.pop("translation"), *m.pop("theta_u")]),
-        **_per_point(POSITION, m.pop("points"), d.n_points),
+        **_step(m),
+        **_columns(m, "translation", POSE[:3]),
+        **_columns(m, "theta_u", POSE[3:]),
+        **_per_point(m, "points", POSITION, d.n_points),
     }
 
 
+def _held(m: Row, n_points: int) -> Row:
+    held = m.pop("held", [])
+    if type(held) is not list or not all(type(i) is int for i in held):
+        raise Foreign("held", f"is {kind(held)}, not a list of point indices")
+    return {f"held{i}": i in held for i in range(n_points)}
+
+
 def _points(m: Row, d: RunDescription) -> Row:
-    held = set(m.pop("held", ()))
     return {
-        "t": m.pop("t"),
-        "k": m.pop("k"),
-        **_per_point(PIXEL, m.pop("pixels"), d.n_points),
-        **_per_point(UNIT, m.pop("p_s"), d.n_points),
-        **{f"held{i}": i in held for i in range(d.n_points)},
+        **_step(m),
+        **_per_point(m, "pixels", PIXEL, d.n_points),
+        **_per_point(m, "p_s", UNIT, d.n_points),
+        **_held(m, d.n_points),
     }
 
 
 def _joints(m: Row, d: RunDescription) -> Row:
     return {
-        "t": m.pop("t"),
-        "k": m.pop("k"),
-        **_numbers(named("q", d.joint_names), m.pop("q")),
-        **_numbers(named("dq_cmd", d.joint_names), m.pop("dq_commanded")),
-        **_numbers(named("dq", d.joint_names), m.pop("dq_measured")),
+        **_step(m),
+        **_columns(m, "q", _named("q", d.joint_names)),
+        **_columns(m, "dq_commanded", _named("dq_cmd", d.joint_names)),
+        **_columns(m, "dq_measured", _named("dq", d.joint_names)),
     }
 
 
+def _vector(value: Any, field: str, axes: str) -> list[float]:
+    """A Foxglove vector or quaternion, {"x": ..., ...} with the keys ``axes``."""
+    if not isinstance(value, dict) or set(value) != set(axes):
+        raise Foreign(field, f"is {kind(value)}, not an object of {', '.join(axes)}")
+    return [number(value[a], f"{field}.{a}") for a in axes]
+
+
 def _tf(m: Row, _: RunDescription) -> Row:
+    transforms = take(m, "transforms")
+    if type(transforms) is not list or not all(isinstance(tf, dict) for tf in transforms):
+        raise Foreign("transforms", f"is {kind(transforms)}, not a list of transforms")
     out: Row = {}
-    for tf in m.pop("transforms"):
-        child, p, q = tf["child_frame_id"], tf["translation"], tf["rotation"]
-        out.update({f"{child}_t{a}": p[a] for a in "xyz"})
-        out.update({f"{child}_q{a}": q[a] for a in "xyzw"})
+    for tf in transforms:
+        child = text(tf.get("child_frame_id"), "transforms.child_frame_id")
+        p = _vector(tf.get("translation"), "transforms.translation", "xyz")
+        q = _vector(tf.get("rotation"), "transforms.rotation", "xyzw")
+        out.update(zip((f"{child}_t{a}" for a in "xyz"), p, strict=True))
+        out.update(zip((f"{child}_q{a}" for a in "xyzw"), q, strict=True))
     return out
 
 
 def _camera_calibration(m: Row, _: RunDescription) -> Row:
-    K = m.pop("K")
+    K = numbers(take(m, "K"), "K", 9)
     for key in ("timestamp", "frame_id", "D", "R", "P"):  # fixed, or restated by K
-        m.pop(key)
+        take(m, key)
     return {
-        "width": m.pop("width"),
-        "height": m.pop("height"),
+        "width": number(take(m, "width"), "width"),
+        "height": number(take(m, "height"), "height"),
         "fx": K[0],
         "fy": K[4],
         "cx": K[2],
         "cy": K[5],
-        "distortion_model": m.pop("distortion_model"),
+        "distortion_model": text(take(m, "distortion_model"), "distortion_model"),
     }
 
 
 def _image(m: Row, _: RunDescription) -> Row:
-    data = m.pop("data")
-    m.pop("timestamp")  # the log time
+    data = text(take(m, "data"), "data", longest=2**62)  # its length kept, not the data
+    take(m, "timestamp")  # the log time
     return {
-        "frame_id": m.pop("frame_id"),
-        "format": m.pop("format"),
+        "frame_id": text(take(m, "frame_id"), "frame_id"),
+        "format": text(take(m, "format"), "format"),
         "bytes": len(data) * 3 // 4 - data[-2:].count("="),  # base64 -> bytes
     }
 
@@ -155,6 +273,8 @@ def flatten(value: Any, prefix: str = "") -> Row:
     out: Row = {}
     for key, item in items:
         out.update(flatten(item, f"{prefix}_{key}" if prefix else key))
+        if len(out) > MAX_COLUMNS:
+            raise Foreign(prefix or key, f"flattens to more than {MAX_COLUMNS} columns")
     return out
 
 
@@ -169,15 +289,116 @@ FLATTENERS: dict[str, Callable[[Row, RunDescription], Row]] = {
 }
 
 
-def frame(
-    topic: str, messages: list[tuple[float, Row]], description: RunDescription
-) -> pd.DataFrame:
-    """The DataFrame of ``topic`` from its (log time in s, decoded message) pairs, sized by
-    the run's ``description``."""
-    flattener = FLATTENERS.get(topic)
-    rows = []
-    for t, m in messages:
-        rest = dict(m)
-        row = flattener(rest, description) if flattener is not None else {}
-        rows.append({"t": t, **row, **flatten(rest)})
-    return pd.DataFrame(rows)
+def decoded(data: bytes) -> Row:
+    """A message's JSON object (NaN and Infinity tokens, which older logs hold, read as
+    floats)."""
+    try:
+        m = _DECODE(data.decode())
+    except RecursionError:
+        raise Foreign("", "is JSON nested deeper than any log of replicate") from None
+    except ValueError as exc:  # UnicodeDecodeError, JSONDecodeError, too many digits
+        raise Foreign("", f"is not JSON ({str(exc)[:60]})") from None
+    if not isinstance(m, dict):
+        raise Foreign("", f"is {kind(m)}, not a JSON object")
+    return m
+
+
+def _promoted(a: np.dtype, b: np.dtype) -> np.dtype:
+    """The type of a column holding values of types ``a`` and ``b``, as pandas promotes
+    them: numbers to float, booleans or strings among others to objects."""
+    if a == b:
+        return a
+    return np.dtype(float) if {a.kind, b.kind} <= {"i", "f"} else np.dtype(object)
+
+
+class _Column:
+    """One column as its values come, in an array that doubles when full: untouched
+    capacity is never resident, so the column costs its own size (twice, only while it
+    is copied into a larger array)."""
+
+    def __init__(self, dtype: np.dtype) -> None:
+        self._data = np.empty(PIECE_ROWS, dtype)
+        self.rows = 0
+
+    def append(self, values: np.ndarray) -> None:
+        dtype = _promoted(self._data.dtype, values.dtype)
+        if dtype != self._data.dtype:  # rare: a field of another type than before
+            self._data = self._data.astype(dtype)
+        end = self.rows + len(values)
+        if end > len(self._data):
+            larger = np.empty(2 * end, dtype)
+            larger[: self.rows] = self._data[: self.rows]
+            self._data = larger
+        self._data[self.rows : end] = values
+        self.rows = end
+
+    def values(self) -> np.ndarray:
+        return self._data[: self.rows]
+
+
+class Table:
+    """A channel's frame as its messages come: each checked and flattened into a row, the
+    rows turned into column arrays every ``PIECE_ROWS``."""
+
+    def __init__(self, topic: str, description: RunDescription) -> None:
+        self.messages = 0
+        self._flattener = FLATTENERS.get(topic)
+        self._description = description
+        self._rows: list[Row] = []
+        self._columns: dict[str, _Column] = {}
+        self._log_times = array("q")
+        self._extra: set[str] = set()
+
+    def add(self, log_time: int, data: bytes) -> None:
+        """The message ``data`` logged at ``log_time`` (ns); ``Foreign`` for one that is not
+        what replicate writes."""
+        self.messages += 1
+        m = decoded(data)
+        row = {"t": log_time * 1e-9}
+        if self._flattener is not None:
+            row.update(self._flattener(m, self._description))
+        if "t" in m:  # a channel's own time, where its flattener does not read it
+            row["t"] = number(m.pop("t"), "t")
+        if m:  # fields a later version adds
+            row.update(self._extras(m, row))
+        self._rows.append(row)
+        self._log_times.append(log_time)
+        if len(self._rows) == PIECE_ROWS:
+            self._flush()
+
+    def _extras(self, m: Row, row: Row) -> Row:
+        extra = flatten(m)
+        clash = next((c for c in extra if c in row), None)
+        if clash is not None:
+            raise Foreign(clash, "repeats a column the channel's own fields fill")
+        for value in extra.values():
+            if isinstance(value, str) and len(value) > MAX_TEXT:
+                raise Foreign(next(iter(extra)), f"holds a string of more than {MAX_TEXT}")
+        self._extra.update(extra)
+        if len(self._extra) > MAX_COLUMNS:
+            raise Foreign(next(iter(extra)), f"makes the channel more than {MAX_COLUMNS} columns")
+        return extra
+
+    def _flush(self) -> None:
+        """The rows gathered so far into the columns (NaN where a row lacks a column)."""
+        if not self._rows:
+            return
+        df = pd.DataFrame(self._rows)  # pandas infers each column's type
+        before, self._rows = len(self._log_times) - len(df), []
+        for c in df.columns:
+            values = df[c].to_numpy()
+            if c not in self._columns:  # a field that appears now
+                self._columns[c] = _Column(values.dtype)
+                self._columns[c].append(np.full(before, np.nan))
+            self._columns[c].append(values)
+        for c in self._columns.keys() - set(df.columns):  # a field no longer there
+            self._columns[c].append(np.full(len(df), np.nan))
+
+    def frame(self) -> pd.DataFrame:
+        """The channel's DataFrame, in log-time order."""
+        self._flush()
+        df = pd.DataFrame({c: col.values() for c, col in self._columns.items()}, copy=False)
+        log_times = np.frombuffer(self._log_times, dtype=np.int64)
+        if (np.diff(log_times) < 0).any():
+            df = df.iloc[np.argsort(log_times, kind="stable")].reset_index(drop=True)
+        return df
