@@ -4,15 +4,15 @@
 law and stopping rules, draws N initial poses c*Mc around the desired pose, runs both
 feature sets from each (``replicate.batch``), and keeps every run's status (``OUTCOMES``). The
 poses are drawn first, from the seed alone, and cut into chunks of ``chunk`` runs, each
-simulated on its own: the table is the same whatever runs the chunks (this process, local
-worker processes or a Dask cluster) and however many workers there are.
+simulated on its own: the table is the same whatever runs the chunks (local worker
+processes or a Dask cluster) and however many workers there are.
 
 Sampling (docs/sweep.md): the rotation thetau(c*Rc) has an angle uniform in
 [0, max_angle] about an axis uniform on the sphere; the translation c*tc a length uniform
 in [0, max_translation] along a direction uniform on the sphere, drawn independently.
 
 A sweep stops early when ``stop()`` says so (``replicate.cli.Interrupts``): the chunks
-already done are kept, the runs under way are dropped and their workers killed.
+already done are kept, the chunks under way are dropped and their workers killed.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from replicate.batch import StepCallback, simulate
+from replicate.batch import simulate
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.geometry import Array, pose
@@ -66,7 +66,7 @@ COLUMNS = (
 """The table's columns, in order (docs/sweep.md)."""
 
 Stop = Callable[[], object]
-"""Asked between chunks (and between steps in this process): truthy to stop the sweep."""
+"""Asked every POLL_S while chunks run: truthy to stop the sweep."""
 
 
 def _never() -> None:
@@ -176,20 +176,15 @@ class Work:
         return self.t[task.start : task.stop], self.tu[task.start : task.stop]
 
 
-class Stopped(Exception):
-    """A chunk run in this process was abandoned because ``stop()`` asked for it."""
-
-
 def run_task(
     exp: Experiment,
     fov_deg: float,
     task: Task,
     t: Array,
     tu: Array,
-    on_step: StepCallback | None = None,
 ) -> dict[str, Array]:
     """Simulate one chunk; the per-run figures the table keeps."""
-    result = simulate(exp, task.features, pose(t, tu), fov_deg, on_step)
+    result = simulate(exp, task.features, pose(t, tu), fov_deg)
     return {
         "outcome": np.array(result.statuses, dtype=str),
         "steps": result.steps,
@@ -206,21 +201,9 @@ Runner = Callable[[Work, list[Task], Stop], Results]
 
 
 def local_runner(workers: int) -> Runner:
-    """Runs the tasks in this process (one worker) or in ``workers`` local processes."""
-    return _in_process if workers == 1 else partial(_in_workers, workers)
-
-
-def _in_process(work: Work, todo: list[Task], stop: Stop) -> Results:
-    def check(*_: Any) -> None:
-        if stop():
-            raise Stopped
-
-    for task in todo:
-        try:
-            result = run_task(work.exp, work.fov_deg, task, *work.poses(task), check)
-        except Stopped:
-            return
-        yield task, result
+    """Runs the tasks in ``workers`` local processes (one included: the sweep process only
+    waits, so that it can stop them at once)."""
+    return partial(_in_workers, workers)
 
 
 def _in_workers(workers: int, work: Work, todo: list[Task], stop: Stop) -> Results:

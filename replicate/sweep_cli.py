@@ -196,8 +196,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "-w", "--workers", type=workers,
-        help="local worker processes, 1 to 4 per CPU (default: one per CPU; 1 runs in this "
-        "process)",
+        help="local worker processes, 1 to 4 per CPU (default: one per CPU)",
     )  # fmt: skip
     p.add_argument(
         "--scheduler",

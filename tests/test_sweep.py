@@ -1,5 +1,5 @@
 """``replicate sweep``: the sampled poses, the outcome classes, the same table whoever runs
-the chunks (this process, worker processes, a Dask cluster), and bad options (more hostile
+the chunks (one or two worker processes, a Dask cluster), and bad options (more hostile
 cases, outputs, schedulers and signals, in test_sweep_hostile.py)."""
 
 import subprocess
@@ -67,7 +67,7 @@ def test_other_minimum_from_status_and_final_pose():
     assert set(OUTCOMES) >= {"converged", "other_minimum", "lost_feature", "max_steps"}
 
 
-def test_the_table_is_the_same_in_process_in_workers_and_on_dask(fast):
+def test_the_table_is_the_same_with_one_or_two_workers_and_on_dask(fast):
     from distributed import LocalCluster
 
     exp, sweep = load(fast), Sweep(24, 1, 120.0, 1.0, chunk=8)

@@ -360,7 +360,7 @@ def check_partial(out: Path, fast: Path, reason: str) -> None:
         ("SIGINT", True, 2),  # Ctrl-C at a terminal: the whole process group
         ("SIGTERM", False, 2),  # kill PID: the parent alone, its workers must not outlive it
         ("SIGTERM", True, 2),  # the workers die first, the parent must still keep its runs
-        ("SIGINT", False, 1),  # the one worker is this process, mid-chunk
+        ("SIGINT", False, 1),  # one worker
     ],
 )
 def test_a_signal_stops_the_sweep_keeps_the_runs_done_and_leaves_no_process(
@@ -370,7 +370,7 @@ def test_a_signal_stops_the_sweep_keeps_the_runs_done_and_leaves_no_process(
     sweeping = Sweeping(str(fast), "--n", str(N), "--chunk", str(CHUNK), "-w", str(workers),
                         "-o", str(out), cwd=tmp_path)  # fmt: skip
     sweeping.wait_for_runs()
-    children = sweeping.workers(workers if workers > 1 else 0)
+    children = sweeping.workers(workers)
     signum = getattr(signal, name)
     code, elapsed, last = sweeping.signal(signum, group)
     assert code == 128 + signum, last
