@@ -17,6 +17,7 @@ already done are kept, the chunks under way are dropped and their workers killed
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
@@ -176,13 +177,7 @@ class Work:
         return self.t[task.start : task.stop], self.tu[task.start : task.stop]
 
 
-def run_task(
-    exp: Experiment,
-    fov_deg: float,
-    task: Task,
-    t: Array,
-    tu: Array,
-) -> dict[str, Array]:
+def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -> dict[str, Array]:
     """Simulate one chunk; the per-run figures the table keeps."""
     result = simulate(exp, task.features, pose(t, tu), fov_deg)
     return {
@@ -207,8 +202,11 @@ def local_runner(workers: int) -> Runner:
 
 
 def _in_workers(workers: int, work: Work, todo: list[Task], stop: Stop) -> Results:
+    # forked on Linux: a worker starts at once, and its parent is this process, whose death
+    # kills it (_worker_start); elsewhere the platform's start method
+    context = multiprocessing.get_context("fork") if sys.platform == "linux" else None
     pool = ProcessPoolExecutor(
-        min(workers, len(todo)), initializer=_worker_start, initargs=(os.getpid(),)
+        min(workers, len(todo)), context, initializer=_worker_start, initargs=(os.getpid(),)
     )
 
     def submit(task: Task) -> Future:
