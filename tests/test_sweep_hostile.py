@@ -17,7 +17,7 @@ import sys
 import termios
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -194,11 +194,10 @@ def test_a_port_that_accepts_and_never_answers_times_out_in_one_line(capsys):
         assert_usage_error(result, "did not answer within 0.5 s")
 
 
-def test_ctrl_c_while_connecting_ends_at_once(tmp_path):
+def test_ctrl_c_while_connecting_ends_at_once(start, tmp_path):
     accepted = threading.Event()
     with server(None, accepted) as address:
-        sweeping = Sweeping("A1", "-q", "--scheduler", address, "--connect-timeout", "60",
-                            cwd=tmp_path)  # fmt: skip
+        sweeping = start("A1", "-q", "--scheduler", address, "--connect-timeout", "60")
         assert accepted.wait(60)
         code, elapsed, last = sweeping.signal(signal.SIGINT, True)
     assert code == 130 and elapsed < STOP_S, last
@@ -313,6 +312,23 @@ class Sweeping:
         return code, elapsed, self.shown.strip().splitlines()[-1] if self.shown.strip() else ""
 
 
+@pytest.fixture
+def start(tmp_path) -> Iterator[Callable[..., Sweeping]]:
+    """Starts ``replicate sweep ARGS`` in tmp_path; a sweep still running when the test
+    ends (it failed) is killed with its workers (its process group)."""
+    started: list[Sweeping] = []
+
+    def start(*args: str) -> Sweeping:
+        started.append(Sweeping(*args, cwd=tmp_path))
+        return started[-1]
+
+    yield start
+    for sweeping in started:
+        if sweeping.proc.poll() is None:
+            os.killpg(sweeping.proc.pid, signal.SIGKILL)
+            sweeping.proc.wait()
+
+
 def alive(processes: list[psutil.Process], timeout: float = STOP_S) -> list[int]:
     """The ``processes`` still running (zombies are not) after up to ``timeout``."""
     deadline = time.monotonic() + timeout
@@ -329,7 +345,12 @@ def alive(processes: list[psutil.Process], timeout: float = STOP_S) -> list[int]
         time.sleep(0.05)
 
 
-N, CHUNK = 100_000, 100  # far more runs than the test lets finish
+N, CHUNK = 100_000, 100
+
+
+def long_sweep(fast: Path) -> list[str]:
+    """A sweep of far more runs than a test lets finish, in small chunks."""
+    return [str(fast), "--n", str(N), "--chunk", str(CHUNK)]
 
 
 def check_partial(out: Path, fast: Path, reason: str) -> None:
@@ -364,11 +385,10 @@ def check_partial(out: Path, fast: Path, reason: str) -> None:
     ],
 )
 def test_a_signal_stops_the_sweep_keeps_the_runs_done_and_leaves_no_process(
-    fast, tmp_path, name, group, workers
+    start, fast, tmp_path, name, group, workers
 ):
     out = tmp_path / "s.parquet"
-    sweeping = Sweeping(str(fast), "--n", str(N), "--chunk", str(CHUNK), "-w", str(workers),
-                        "-o", str(out), cwd=tmp_path)  # fmt: skip
+    sweeping = start(*long_sweep(fast), "-w", str(workers), "-o", str(out))
     sweeping.wait_for_runs()
     children = sweeping.workers(workers)
     signum = getattr(signal, name)
@@ -380,10 +400,9 @@ def test_a_signal_stops_the_sweep_keeps_the_runs_done_and_leaves_no_process(
     check_partial(out, fast, f"{name} received")
 
 
-def test_a_signal_before_any_chunk_finished_writes_nothing_and_says_so(tmp_path):
+def test_a_signal_before_any_chunk_finished_writes_nothing_and_says_so(start, tmp_path):
     out = tmp_path / "s.parquet"
-    sweeping = Sweeping("A1", "--n", "5000", "--chunk", "5000", "-w", "2", "-o", str(out),
-                        cwd=tmp_path)  # fmt: skip
+    sweeping = start("A1", "--n", "5000", "--chunk", "5000", "-w", "2", "-o", str(out))
     children = sweeping.workers(2)
     sweeping.read(0.3)
     code, elapsed, last = sweeping.signal(signal.SIGINT, True)
@@ -393,16 +412,15 @@ def test_a_signal_before_any_chunk_finished_writes_nothing_and_says_so(tmp_path)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="PR_SET_PDEATHSIG is Linux's")
-def test_workers_die_with_a_parent_killed_outright(fast, tmp_path):
-    sweeping = Sweeping(str(fast), "--n", str(N), "--chunk", str(CHUNK), "-w", "2", "-o",
-                        str(tmp_path / "s.parquet"), cwd=tmp_path)  # fmt: skip
+def test_workers_die_with_a_parent_killed_outright(start, fast, tmp_path):
+    sweeping = start(*long_sweep(fast), "-w", "2", "-o", str(tmp_path / "s.parquet"))
     children = sweeping.workers(2)
     code, _, _ = sweeping.signal(signal.SIGKILL, False)
     assert code == -signal.SIGKILL
     assert alive(children) == []
 
 
-def test_a_signal_stops_a_sweep_on_dask(fast, tmp_path):
+def test_a_signal_stops_a_sweep_on_dask(start, fast, tmp_path):
     from distributed import LocalCluster
 
     out = tmp_path / "s.parquet"
@@ -410,8 +428,9 @@ def test_a_signal_stops_a_sweep_on_dask(fast, tmp_path):
         n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0",
         protocol="tcp", host="127.0.0.1",
     ) as cluster:  # fmt: skip
-        sweeping = Sweeping(str(fast), "--n", str(N), "--chunk", str(CHUNK), "--scheduler",
-                            cluster.scheduler_address, "-o", str(out), cwd=tmp_path)  # fmt: skip
+        sweeping = start(
+            *long_sweep(fast), "--scheduler", cluster.scheduler_address, "-o", str(out)
+        )
         sweeping.wait_for_runs()
         code, elapsed, last = sweeping.signal(signal.SIGINT, True)
     assert code == 130 and elapsed < STOP_S, last
