@@ -8,7 +8,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,8 @@ from replicate.log import Recorder, RunDescription, partial
 from replicate.runner import run
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
-DESCRIPTION = RunDescription("sp", ("d01",), 3, (), {"model": "perspective"})
+CAMERA = {"model": "perspective", **asdict(resolve("A1").camera)}
+DESCRIPTION = RunDescription("sp", ("d01", "d02", "d12", "xi_x", "xi_y", "xi_z"), 3, (), CAMERA)
 
 
 def servo_bytes(log: Path) -> list[bytes]:
@@ -100,8 +101,10 @@ def test_an_existing_file_that_is_not_a_log_is_not_overwritten(tmp_path):
     assert precious.read_text() == "not a log"
     toml = tmp_path / "A1.toml"
     toml.write_text((EXPERIMENTS_DIR / "A1.toml").read_text())
+    text = toml.read_text()
     result = replicate("run", str(toml), "--features", "sp", "--out", str(toml), cwd=tmp_path)
-    assert_usage_error(result, "is not a log of replicate")  # not even the experiment file
+    assert result.returncode == 0  # the log is A1.toml.mcap: .mcap is always added
+    assert toml.read_text() == text and (tmp_path / "A1.toml.mcap").exists()
     forced = replicate("run", "A1", "--features", "sp", "--out", str(precious), "--force",
                        "--quiet", cwd=tmp_path)  # fmt: skip
     assert forced.returncode == 0 and load_log(precious).messages > 0
@@ -139,8 +142,13 @@ def test_os_errors_on_the_log_path_are_one_line(tmp_path):
     loop = tmp_path / "loop.mcap"
     loop.symlink_to(loop)
     refused(loop, "cannot write the log")
-    for root in ("/", "."):
-        refused(root, "directory")
+    folder = tmp_path / "folder.mcap"  # a directory named like a log: the logs go inside
+    folder.mkdir()
+    ran = replicate("run", "A1", "--features", "sp", "-q", "--out", str(folder), cwd=tmp_path)
+    assert ran.returncode == 0 and (folder / "A1-sp.mcap").exists()
+    (folder / "A1-sp.mcap").unlink()
+    (folder / "A1-sp.mcap").mkdir()  # a directory where the log would go
+    refused(folder, "directory")
 
 
 def test_unwritable_output_is_refused_before_the_run(tmp_path):
