@@ -85,24 +85,45 @@ def synthetic_log(
     return path
 
 
-def older(log: Path, out: Path, drop: Iterable[str] = DESCRIPTION_KEYS) -> Path:
-    """``log`` as an older version wrote it: its metadata without the keys ``drop``, and
-    ``converged`` where the last status says ``other_minimum``; the same messages."""
-    drop = set(drop)
+Edit = Callable[[str, dict], dict]
+
+
+def rewritten(
+    log: Path,
+    out: Path,
+    metadata: Callable[[dict[str, str]], dict[str, str]] = dict,
+    message: Edit = lambda topic, m: m,
+) -> Path:
+    """``log`` copied to ``out`` through the mcap Writer (compressed chunks, a summary), its
+    ``experiment`` metadata through ``metadata`` and each decoded message through
+    ``message(topic, m)``, re-encoded as Python's json writes it (NaN and Infinity tokens
+    included, as older logs hold them)."""
     with log.open("rb") as f, out.open("wb") as g:
         reader, writer = make_reader(f), Writer(g)
         writer.start()
         for record in reader.iter_metadata():
-            kept = {k: v for k, v in record.metadata.items() if k not in drop}
-            writer.add_metadata(record.name, kept)
+            writer.add_metadata(record.name, metadata(dict(record.metadata)))
         channels: dict[int, int] = {}
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
+        for schema, channel, m in reader.iter_messages(log_time_order=True):
             if channel.id not in channels:
                 schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
                 channels[channel.id] = writer.register_channel(
                     channel.topic, channel.message_encoding, schema_id
                 )
-            data = message.data.replace(b'"status":"other_minimum"', b'"status":"converged"')
-            writer.add_message(channels[channel.id], message.log_time, data, message.publish_time)
+            data = json.dumps(message(channel.topic, json.loads(m.data))).encode()
+            writer.add_message(channels[channel.id], m.log_time, data, m.publish_time)
         writer.finish()
     return out
+
+
+def older(log: Path, out: Path, drop: Iterable[str] = DESCRIPTION_KEYS) -> Path:
+    """``log`` as an older version wrote it: its metadata without the keys ``drop``, and
+    ``converged`` where the last status says ``other_minimum``; the same messages."""
+    drop = set(drop)
+
+    def status(topic: str, m: dict) -> dict:
+        return m | {"status": "converged"} if m.get("status") == "other_minimum" else m
+
+    return rewritten(
+        log, out, lambda meta: {k: v for k, v in meta.items() if k not in drop}, status
+    )

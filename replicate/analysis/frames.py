@@ -83,16 +83,22 @@ def number(value: Any, field: str, nullable: bool = False) -> float:
     """``value`` as a float (NaN for a null where ``nullable``)."""
     if value is None and nullable:
         return math.nan
-    if type(value) not in _NUMBER or (type(value) is int and abs(value) >= _MAX_INT):
+    if type(value) not in _NUMBER:
         raise Foreign(field, f"is {kind(value)}, not a number")
-    return float(value)
+    return float(_bounded(value, field))
+
+
+def _bounded(value: float, field: str) -> float:
+    if type(value) is int and abs(value) >= _MAX_INT:
+        raise Foreign(field, "holds an integer beyond 2**63, which replicate never writes")
+    return value
 
 
 def integer(value: Any, field: str) -> int:
     """``value``, an integer (a JSON number without a fraction)."""
-    if type(value) is not int or abs(value) >= _MAX_INT:
+    if type(value) is not int:
         raise Foreign(field, f"is {kind(value)}, not an integer")
-    return value
+    return _bounded(value, field)
 
 
 def text(value: Any, field: str, nullable: bool = False, longest: int = MAX_TEXT) -> str | None:

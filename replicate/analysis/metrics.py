@@ -92,11 +92,21 @@ def _image_deviation(log: Log) -> tuple[float, float]:
 
 
 def _max_norm(df: pd.DataFrame, columns: list[str]) -> float:
-    return float(np.linalg.norm(df[columns].to_numpy(float), axis=1).max())
+    """The largest finite norm of the rows of ``columns`` (NaN without one)."""
+    norms = np.linalg.norm(df[columns].to_numpy(float), axis=1)
+    finite = norms[np.isfinite(norms)]
+    return float(finite.max()) if finite.size else float("nan")
 
 
 def analyze(log: Log) -> dict[str, Any]:
-    """One row of figures for a run (NaN where the log lacks what a figure needs)."""
+    """One row of figures for a run (NaN where the log lacks what a figure needs; the
+    non-finite values of a diverged run, or of an older log's NaN tokens, make NaN figures,
+    never warnings)."""
+    with np.errstate(all="ignore"):
+        return _analyzed(log)
+
+
+def _analyzed(log: Log) -> dict[str, Any]:
     nan = float("nan")
     servo, pose = log.frames.get("/servo"), log.frames.get("/camera_pose")
     row: dict[str, Any] = {

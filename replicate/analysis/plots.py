@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import textwrap
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from replicate.analysis.frames import POSITION, of_point
+from replicate.analysis.frames import POSE, POSITION, of_point
 from replicate.analysis.load import Log
 from replicate.analysis.metrics import image_paths
 from replicate.analysis.scan import LogError
@@ -53,12 +54,36 @@ def _vector(row: pd.Series, columns: list[str]) -> Array:
     return np.array(row[columns], dtype=float)  # a copy: pandas' views are read-only
 
 
+def _finite_rows(df: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
+    """The rows of ``df`` whose ``columns`` are all finite."""
+    return df[np.isfinite(df[columns].to_numpy(float)).all(axis=1)]
+
+
+def _point_columns(log: Log) -> list[str]:
+    return [c for i in range(log.description.n_points) for c in of_point(POSITION, i)]
+
+
 def desired_points(log: Log) -> Array:
-    """The points in the desired camera frame, P*_i = c*Mc cP_i (constant; first step)."""
-    first = log.frames["/camera_pose"].iloc[0]
+    """The points in the desired camera frame, P*_i = c*Mc cP_i (constant; at the first
+    step whose pose and points are finite; NaN without one)."""
+    columns = _point_columns(log)
+    rows = _finite_rows(log.frames["/camera_pose"], [*POSE, *columns])
+    if rows.empty:
+        return np.full((log.description.n_points, 3), np.nan)
+    first = rows.iloc[0]
     cdMc = pose(_vector(first, ["tx", "ty", "tz"]), _vector(first, ["tux", "tuy", "tuz"]))
-    P_c = np.array([_vector(first, of_point(POSITION, i)) for i in range(log.description.n_points)])
-    return transform_points(cdMc, P_c)
+    return transform_points(cdMc, _vector(first, columns).reshape(-1, 3))
+
+
+def plain(text: object) -> str:
+    """Text from a log as matplotlib draws it literally (a ``$`` starts no mathtext)."""
+    return str(text).replace("$", r"\$")
+
+
+def peak(values: Array) -> float:
+    """The largest finite value (NaN without one)."""
+    finite = values[np.isfinite(values)]
+    return float(finite.max()) if finite.size else math.nan
 
 
 def camera_model(log: Log) -> CameraModel:
@@ -68,7 +93,7 @@ def camera_model(log: Log) -> CameraModel:
 
 def _title(log: Log) -> str:
     """The run and how it ended: its outcome (``Log.outcome``), as ``analyze`` says it."""
-    return f"{log.name} s_{log.features}: {log.outcome}"
+    return plain(f"{log.name} s_{log.features}: {log.outcome}")
 
 
 def draw_image(ax: Axes, log: Log) -> None:
@@ -100,7 +125,7 @@ def draw_errors(ax: Axes, log: Log) -> None:
     """Each feature's error, labelled as the feature set labels it."""
     servo, labels = log.frames["/servo"], log.description.labels
     for column, label in zip(log.feature_columns("e"), labels, strict=True):
-        ax.plot(servo["t"], servo[column], label=label)
+        ax.plot(servo["t"], servo[column], label=plain(label))
     ax.axhline(0, color="0.6", lw=0.6)
     ax.set(xlabel="t (s)", ylabel="e = s − s*", title="errors")
     ax.legend(fontsize=8, ncol=math.ceil(len(labels) / LEGEND_ROWS))
@@ -112,13 +137,13 @@ def _velocity(ax: Axes, log: Log, columns: tuple[str, ...], symbol: str, unit: s
     servo = log.frames["/servo"]
     for c in columns:
         ax.plot(servo["t"], servo[c], label=f"${symbol}_{c[1]}$")
-    peak = float(np.linalg.norm(servo[list(columns)].to_numpy(float), axis=1).max())
+    largest = peak(np.linalg.norm(servo[list(columns)].to_numpy(float), axis=1))
     low, high = ax.get_ylim()
     ax.set_ylim(min(low, -MIN_SPAN), max(high, MIN_SPAN))
     ax.text(
         0.02,
         0.04,
-        f"max norm {peak:.3g} {unit}",
+        f"max norm {largest:.3g} {unit}",
         transform=ax.transAxes,
         bbox={"fc": "white", "ec": "0.8", "alpha": 0.9},
     )
@@ -136,14 +161,14 @@ def draw_rotational_velocity(ax: Axes, log: Log) -> None:
 
 
 def has_cond(log: Log) -> bool:
-    """Whether the run logged cond(L_v) (its set has an L_v block)."""
-    return bool(log.frames["/servo"]["cond_Lv"].notna().any())
+    """Whether the run logged cond(L_v) (its set has an L_v block): a finite one."""
+    return bool(np.isfinite(log.frames["/servo"]["cond_Lv"].to_numpy(float)).any())
 
 
 def draw_cond(ax: Axes, log: Log) -> None:
     servo = log.frames["/servo"]
     ax.plot(servo["t"], servo["cond_Lv"], color="C3", label="cond(L_v)")
-    ax.set_ylim(0, 1.1 * servo["cond_Lv"].max())  # cond >= 1: from 0, no offset
+    ax.set_ylim(0, 1.1 * peak(servo["cond_Lv"].to_numpy(float)))  # cond >= 1: from 0
     ax.set(xlabel="t (s)", ylabel="cond(L_v)", title="condition number of L_v")
     ax.legend(fontsize=8)
 
@@ -169,24 +194,34 @@ def _draw_cylinder(ax: Axes, P: Array, everything: Array, size: float) -> Patch:
     return Patch(color="C7", alpha=0.3, label="cylinder of singularities")
 
 
+def _spans_a_circle(P: Array) -> bool:
+    """Whether three finite points P (3, 3) are apart and not aligned (a cylinder)."""
+    return bool(
+        len(P) == 3 and np.isfinite(P).all() and np.linalg.norm(np.cross(P[1] - P[0], P[2] - P[0]))
+    )
+
+
 def draw_trajectory(ax: Axes, log: Log) -> None:
     """The camera centre c*tc in the desired camera frame c*, the optical axis at the start
     and at the end, the points, and for three points the cylinder of singularities through
-    them."""
-    pose_df = log.frames["/camera_pose"]
+    them (the steps whose pose is not finite left out)."""
+    pose_df = _finite_rows(log.frames["/camera_pose"], list(POSE))
     c = pose_df[["tx", "ty", "tz"]].to_numpy(float)
     P = desired_points(log)
-    three = len(P) == 3
-    everything = np.vstack([c, P, np.zeros((1, 3))])
-    size = max(float(np.ptp(everything, axis=0).max()), 2 * circumcircle(P)[1] if three else 0)
+    cylinder = _spans_a_circle(P)
+    everything = np.vstack([c, P[np.isfinite(P).all(axis=1)], np.zeros((1, 3))])
+    size = max(float(np.ptp(everything, axis=0).max()), 2 * circumcircle(P)[1] if cylinder else 0)
+    size = size or 1.0
     ax.plot(*_screen(np.vstack([P, P[:1]])).T, "k-o", ms=4, lw=0.8, label="points P*")
     ax.plot(*_screen(c).T, color="C0", lw=1.5, label="camera centre")
-    ax.plot(*_screen(c[0]), "o", color="C0", mfc="none", ms=8, label="initial")
     ax.plot(0, 0, 0, "*", color="C3", ms=12, label="desired c*")
-    for row, color in ((pose_df.iloc[0], "C0"), (pose_df.iloc[-1], "C3")):
+    ends = ((pose_df.iloc[0], "C0"), (pose_df.iloc[-1], "C3")) if len(c) else ()
+    for row, color in ends:
         axis = rotation(_vector(row, ["tux", "tuy", "tuz"]))[:, 2] * 0.2 * size
         start = _vector(row, ["tx", "ty", "tz"])
         ax.quiver(*_screen(start), *_screen(axis), color=color, arrow_length_ratio=0.25)
+    if len(c):
+        ax.plot(*_screen(c[0]), "o", color="C0", mfc="none", ms=8, label="initial")
     handles, _ = ax.get_legend_handles_labels()
     handles += [
         Line2D(
@@ -199,7 +234,7 @@ def draw_trajectory(ax: Axes, log: Log) -> None:
             label="optical axis (blue: start, red: end)",
         ),
     ]
-    if three:
+    if cylinder:
         handles.append(_draw_cylinder(ax, P, everything, size))
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(-0.1, 1.02))
     middle = _screen(everything.min(axis=0) + everything.max(axis=0)) / 2
@@ -262,6 +297,14 @@ def _add_axes(fig: Figure, spec, drawer: Drawer) -> Axes:
     return fig.add_subplot(spec, projection="3d" if drawer is draw_trajectory else None)
 
 
+def _finite(log: Log) -> Log:
+    """``log`` with its infinities (an older log's Infinity tokens) as NaN, which matplotlib
+    leaves out as it does the NaN of nulls: a figure draws the finite values."""
+    return replace(
+        log, frames={t: df.replace([np.inf, -np.inf], np.nan) for t, df in log.frames.items()}
+    )
+
+
 def figure(kind: str, log: Log) -> Figure:
     """One figure of one run: ``kind`` is one of ``kinds(log)``."""
     if kind not in kinds(log):
@@ -269,8 +312,9 @@ def figure(kind: str, log: Log) -> Figure:
     drawers, size = SINGLE[kind]
     fig = Figure(figsize=size, layout="constrained")
     grid = fig.add_gridspec(len(drawers), 1)
-    for i, drawer in enumerate(drawers):
-        drawer(_add_axes(fig, grid[i, 0], drawer), log)
+    with np.errstate(all="ignore"):
+        for i, drawer in enumerate(drawers):
+            drawer(_add_axes(fig, grid[i, 0], drawer), _finite(log))
     fig.suptitle(_title(log))
     return fig
 
@@ -285,15 +329,16 @@ def comparison(logs: Sequence[Log]) -> Figure:
     heights = [h for _, h in rows]
     fig = Figure(figsize=(6.2 * len(logs), sum(heights)), layout="constrained")
     grid = fig.add_gridspec(len(rows), len(logs), height_ratios=heights)
-    for j, log in enumerate(logs):
+    for j, log in enumerate(map(_finite, logs)):
         for i, (drawer, _) in enumerate(rows):
             if not drawn(drawer, log):
                 continue
             ax = _add_axes(fig, grid[i, j], drawer)
-            drawer(ax, log)
+            with np.errstate(all="ignore"):
+                drawer(ax, log)
             if i == 0:
                 ax.set_title(f"{_title(log)}\nimage trajectories", fontsize=11)
-    title = f"{logs[0].name}: {logs[0].experiment.get('title', '')}"
+    title = plain(f"{logs[0].name}: {logs[0].experiment.get('title', '')}")
     fig.suptitle(textwrap.fill(title, 60 * len(logs)), fontsize=13)
     return fig
 
@@ -301,5 +346,6 @@ def comparison(logs: Sequence[Log]) -> Figure:
 def save(fig: Figure, path: Path, dpi: int = 100) -> Path:
     """Write ``fig`` to ``path`` (format from its suffix)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    with np.errstate(all="ignore"):
+        fig.savefig(path, dpi=dpi)
     return path

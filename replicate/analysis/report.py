@@ -10,9 +10,11 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 from tqdm import tqdm
@@ -22,9 +24,11 @@ from replicate.analysis import plots
 from replicate.analysis.claims import Claim, check
 from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
+from replicate.analysis.scan import MAX_CHUNK_BYTES
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
 from replicate.runner import run
+from replicate.status import Status
 
 STYLE = """
 body { font-family: sans-serif; max-width: 1300px; margin: 2em auto; color: #222; }
@@ -61,8 +65,48 @@ def log_paths(exp: Experiment, folder: Path) -> list[Path]:
     return [folder / f"{exp.name}-{features}.mcap" for features in exp.features]
 
 
-def existing_logs(experiments: Sequence[Experiment], folder: Path) -> list[Section]:
-    """The sections from logs already in ``folder``; a missing one is a usage error."""
+VARIABLE = {"source", "paper", "title", "features"}
+"""What a log's experiment may say otherwise than its file now (``_filing_problem``)."""
+
+
+def _differences(logged: Any, expected: Any, where: str) -> list[str]:
+    """The keys at which ``logged`` differs from ``expected``: only keys both have (an
+    older log lacks the keys added since, a newer one has more)."""
+    if not (isinstance(logged, dict) and isinstance(expected, dict)):
+        return [] if logged == expected else [where]
+    return [
+        found
+        for key in sorted(logged.keys() & expected.keys())
+        for found in _differences(logged[key], expected[key], f"{where}.{key}")
+    ]
+
+
+def _filing_problem(log: Log, exp: Experiment, features: str) -> str | None:
+    """Why ``log`` is not a complete run of ``exp`` with ``features``, or None. The paper's
+    text, the title, the listed feature sets and the file's path may change (``VARIABLE``);
+    what the run did (scene, poses, camera, control, stopping rules, platform, faults,
+    seed) may not."""
+    if log.name != exp.name:
+        return f"it is a log of the experiment {log.name!r}"
+    expected = {k: v for k, v in json.loads(exp.to_json()).items() if k not in VARIABLE}
+    differs = _differences(log.experiment, expected, "")
+    if differs:
+        return f"its run is not {exp.source or exp.name}'s (it differs in {differs[0][1:]})"
+    if log.features != features:
+        return f"it is a run of s_{log.features}"
+    if log.truncated:
+        return "it is truncated (its run was killed before the end): not a complete run"
+    if log.outcome == Status.INTERRUPTED:
+        return "its run was interrupted (Ctrl-C or SIGTERM): not a complete run"
+    return None
+
+
+def existing_logs(
+    experiments: Sequence[Experiment], folder: Path, max_chunk_bytes: int = MAX_CHUNK_BYTES
+) -> list[Section]:
+    """The sections from logs already in ``folder``; a missing log, or one that is not a
+    complete run of the experiment it is filed under (``_filing_problem``), is a usage
+    error: the report never presents a cut or interrupted run as a result."""
     sections = []
     for exp in experiments:
         paths = log_paths(exp, folder)
@@ -72,12 +116,21 @@ def existing_logs(experiments: Sequence[Experiment], folder: Path) -> list[Secti
                     f"no log {path} for {exp.name}; run `replicate report {exp.name}` "
                     "without --logs, or `replicate run` it into that folder"
                 )
-        logs = load_logs(paths)
+        logs = load_logs(paths, max_chunk_bytes)
+        for log, features in zip(logs, exp.features, strict=True):
+            problem = _filing_problem(log, exp, features)
+            if problem is not None:
+                raise UsageError(
+                    f"{log.path}: filed under {exp.name} s_{features}, but {problem}; rerun "
+                    f"it with `replicate run {exp.source or exp.name} --out {folder}`"
+                )
         sections.append(Section(exp, logs, table(logs)))
     return sections
 
 
-def run_experiments(experiments: Sequence[Experiment], folder: Path) -> list[Section]:
+def run_experiments(
+    experiments: Sequence[Experiment], folder: Path, max_chunk_bytes: int = MAX_CHUNK_BYTES
+) -> list[Section]:
     """Run every feature set of every experiment into ``folder``, a progress bar over runs."""
     runs = [(exp, path) for exp in experiments for path in log_paths(exp, folder)]
     with tqdm(total=len(runs), desc="report", unit="run", disable=None) as bar:
@@ -86,7 +139,7 @@ def run_experiments(experiments: Sequence[Experiment], folder: Path) -> list[Sec
             bar.set_postfix_str(f"{exp.name} s_{features}")
             run(exp, features, path, progress=False)
             bar.update(1)
-    return existing_logs(experiments, folder)
+    return existing_logs(experiments, folder, max_chunk_bytes)
 
 
 def _png(section: Section) -> str:
@@ -110,7 +163,7 @@ def _claims_html(claims: Iterable[tuple[str, str, Claim]], show_experiment: bool
         css, word = VERDICT[c.passed]
         cell = f'<td><a href="#{html.escape(name)}">{html.escape(name)}</a></td>'
         lines.append(
-            f"<tr>{cell if show_experiment else ''}<td>s_{features}</td>"
+            f"<tr>{cell if show_experiment else ''}<td>s_{html.escape(features)}</td>"
             f"<td>{html.escape(c.name)}</td><td>{html.escape(c.criterion)}</td>"
             f'<td>{html.escape(c.measured)}</td><td class="{css}">{word}</td></tr>'
         )
@@ -139,7 +192,8 @@ def report_html(sections: Sequence[Section]) -> str:
     checked = [c for _, _, c in everything if c.passed is not None]
     passed = sum(bool(c.passed) for c in checked)
     all_rows = pd.concat([s.rows for s in sections], ignore_index=True)
-    toc = " · ".join(f'<a href="#{s.exp.name}">{s.exp.name}</a>' for s in sections)
+    toc = " · ".join(f'<a href="#{html.escape(s.exp.name)}">{html.escape(s.exp.name)}</a>'
+                     for s in sections)  # fmt: skip
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <title>Replication report: three-point visual servoing</title><style>{STYLE}</style></head>

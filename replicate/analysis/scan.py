@@ -235,9 +235,11 @@ class Scan:
         return topic, message.log_time, message.data
 
     def _too_large(self, what: str, size: int | None) -> LogError:
-        claim = "is longer" if size is None else f"claims {_mib(size)}"
+        limit = _mib(self.max_chunk_bytes)
+        claim = f"is longer than the limit of {limit}"
+        if size is not None:
+            claim = f"claims {_mib(size)} decompressed, above the limit of {limit}"
         return LogError(
-            f"{self.path}: {what} {claim}, above the limit of "
-            f"{_mib(self.max_chunk_bytes)} (a damaged or hostile file, such as a "
-            "decompression bomb); if the log is genuine, raise --max-chunk-mib"
+            f"{self.path}: {what} {claim} (a damaged or hostile file, such as a decompression "
+            "bomb); if the log is genuine, raise --max-chunk-mib"
         )
