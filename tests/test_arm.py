@@ -48,6 +48,24 @@ def test_robot_experiment_converges(shipped_runs, name):
     assert rms < 0.5
 
 
+def with_tiny_renderer(name: str):
+    exp = resolve(name)
+    return replace(exp, platform_config=replace(exp.platform_config, renderer="tiny"))
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["B1", *(pytest.param(n, marks=pytest.mark.slow) for n in ROBOT[1:])],
+)
+def test_robot_experiment_converges_with_tiny_renderer(tmp_path, name):
+    """The same runs drawn by pybullet's TinyRenderer (the fallback without EGL): B1 in
+    every test run, B2-B5 in the slow set (``pytest -m slow``: about 6 minutes)."""
+    summary = run(with_tiny_renderer(name), "sp", tmp_path / f"{name}.mcap")
+    assert summary.status == "converged", summary.reason
+    assert summary.final_translation_m < 1e-3
+    assert summary.final_rotation_deg < 0.1
+
+
 def test_hand_eye_error_causes_small_translational_velocities(shipped_runs, tmp_path):
     """B1 is a pure rotation: s_sp commands v = 0 but for the calibration error and the
     rendering's centroid noise (about 0.04 px RMS, white from frame to frame, amplified by
