@@ -54,16 +54,16 @@ def cmd_list(_: argparse.Namespace) -> int:
     return 0
 
 
-def log_paths(out: Path | None, runs: list[tuple[str, str]]) -> list[Path]:
+def log_paths(out: str | None, runs: list[tuple[str, str]]) -> list[Path]:
     """Where each (experiment, feature set) run logs: logs/<experiment>-<features>.mcap by
     default; in --out when it is a directory (it exists as one, ends with '/', or several
     experiments run); else --out itself as a file, with -<features> added to its stem when
     several feature sets run; the .mcap suffix always."""
     several = len({name for name, _ in runs}) > 1
-    if out is None or out.is_dir() or str(out).endswith("/") or several:
-        folder = Path("logs") if out is None else out
+    if out is None or Path(out).is_dir() or out.endswith("/") or several:
+        folder = Path("logs" if out is None else out)
         return [folder / f"{name}-{features}.mcap" for name, features in runs]
-    stem = out.with_suffix("") if out.suffix == ".mcap" else out
+    stem = Path(out).with_suffix("") if out.endswith(".mcap") else Path(out)
     if len(runs) == 1:
         return [stem.with_name(stem.name + ".mcap")]
     return [stem.with_name(f"{stem.name}-{features}.mcap") for _, features in runs]
@@ -169,7 +169,7 @@ def parser() -> argparse.ArgumentParser:
         "registered set, whether or not the experiment file lists it)",
     )  # fmt: skip
     p.add_argument(
-        "-o", "--out", type=Path,
+        "-o", "--out",
         help="where the logs go: a directory (logs/ by default; <experiment>-<features>.mcap "
         "inside it), or, for one experiment, a file (-<features> added when several sets run)",
     )  # fmt: skip

@@ -85,3 +85,11 @@ def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
 def test_bad_arguments_are_one_line_and_exit_2(args, message):
     result = replicate(*args)
     assert_usage_error(result, message)
+
+
+def test_out_is_a_directory_when_it_ends_with_a_slash(tmp_path):
+    result = replicate("run", "A4", "--features", "sp", "-q", "-o", "new/", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "new" / "A4-sp.mcap").exists()
+    result = replicate("run", "A4", "--features", "sp", "-q", "-o", "named", cwd=tmp_path)
+    assert result.returncode == 0 and (tmp_path / "named.mcap").exists()
