@@ -12,16 +12,24 @@ stored with the run axis innermost in memory (``runs_inner``), so that every ele
 operation loops over all runs at once; and the 2-norm condition numbers the stopping
 rules test are bounded cheaply first (``replicate.linalg``), the SVD running only for runs
 whose bound exceeds the threshold.
+
+The arithmetic of a step between the sensor and the stopping rule (the points in the camera
+frames, the features, Lhat, the velocity, the integration) is a ``Step``: ``NumpyStep``, the
+reference, or, where numba is installed, ``replicate.batch_kernels.CompiledStep`` for the
+paper's two sets with the current matrix, the same operations in the same order compiled
+(the same bits; about 3.5 times the steps per second).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
+from typing import Protocol
 
 import numpy as np
 
-from replicate.control import saturation_ratio
+from replicate.control import ControlLaw, saturation_ratio
 from replicate.experiments import Experiment
 from replicate.geometry import (
     Array,
@@ -86,12 +94,88 @@ def select(a: Array, keep: np.ndarray) -> Array:
     return np.compress(keep, a.T, axis=-1).T
 
 
+class Step(Protocol):
+    """The arithmetic of a batch step, over the runs still going."""
+
+    def sense(self, oMc: Array) -> tuple[Array, Array]:
+        """The points P_c (runs, n, 3) in the camera frames of poses oMc, and their ranges."""
+        ...
+
+    def control(
+        self, p_s: Array, true_ranges: Array | None
+    ) -> tuple[Array, Array, Array, Array, Array | None]:
+        """At unit vectors p_s (and the truth a depth model that uses it gets): |e|, Lhat,
+        v = -lambda Lhat^+ e, an upper bound of cond(Lhat) and one of cond(L_v) (None for
+        a set without L_v)."""
+        ...
+
+    def move(self, oMc: Array, v: Array) -> Array:
+        """The poses oMc after the velocities v held for a control period."""
+        ...
+
+
+@dataclass(frozen=True)
+class NumpyStep:
+    """The reference step: the feature set's, the control law's and geometry's own code;
+    the bound of cond(L_v) only where ``block``, the rows and columns of L_v, is given."""
+
+    law: ControlLaw
+    oP: Array
+    dt: float
+    block: slice | None
+
+    def sense(self, oMc: Array) -> tuple[Array, Array]:
+        P_c = transform_points(inverse(oMc), self.oP)
+        return P_c, norm(P_c)
+
+    def control(
+        self, p_s: Array, true_ranges: Array | None
+    ) -> tuple[Array, Array, Array, Array, Array | None]:
+        law, fs = self.law, self.law.features
+        s = fs.value(p_s)
+        e = fs.error(s)
+        e_norm = np.sqrt((e * e).sum(axis=-1))
+        Lhat = np.broadcast_to(law.Lhat(p_s, true_ranges, s), (*e.shape, 6))
+        v, cond_bound = law.velocity_and_cond_bound(Lhat, e)
+        block = self.block
+        bound_Lv = None if block is None else cond3_bound(Lhat[..., block, block])
+        return e_norm, Lhat, v, cond_bound, bound_Lv
+
+    def move(self, oMc: Array, v: Array) -> Array:
+        return compose(oMc, exp_twist(v, self.dt))
+
+
+CompiledStepOf = Callable[[ControlLaw, Array, float], Step | None]
+
+
+@cache
+def _compiled_step_of() -> CompiledStepOf | None:
+    """replicate.batch_kernels.CompiledStep.of, None where numba is not installed (imported
+    on first use: numba takes a while to import)."""
+    try:
+        from replicate.batch_kernels import CompiledStep
+    except ImportError:
+        return None
+    return CompiledStep.of
+
+
+def step_for(
+    law: ControlLaw, oP: Array, dt: float, block: slice | None, reference: bool = False
+) -> Step:
+    """The compiled step where numba is installed and computes ``law``, else the reference
+    (always with ``reference``); ``block`` is L_v's (NumpyStep)."""
+    compiled_of = None if reference else _compiled_step_of()
+    compiled = None if compiled_of is None else compiled_of(law, oP, dt)
+    return NumpyStep(law, oP, dt, block) if compiled is None else compiled
+
+
 def simulate(
     exp: Experiment,
     features: str,
     cdMc: Array,
     fov_deg: float | None = None,
     on_step: StepCallback | None = None,
+    reference: bool = False,
 ) -> BatchResult:
     """Run the free-camera experiment ``exp`` with ``features`` from each initial pose c*Mc
     in ``cdMc`` (runs, 4, 4).
@@ -99,6 +183,7 @@ def simulate(
     ``fov_deg`` adds a field of view: a point farther than fov/2 from the optical axis is
     lost, as one outside the image is. ``on_step(k, runs, cdMc)`` sees, at each step k, the
     indices of the runs still going and their poses c*Mc, before their velocities apply.
+    ``reference`` runs the numpy reference (``NumpyStep``) where the compiled step would run.
     """
     if PLATFORMS[exp.platform].renders:
         raise ValueError(f"{exp.name}: batched runs simulate the free-flying camera only")
@@ -109,6 +194,7 @@ def simulate(
     fs, oP, cdMo = law.features, setup.platform.oP, setup.platform.cdMo
     cos_half_fov = None if fov_deg is None else np.cos(np.radians(fov_deg) / 2)
     block = fs.translational_block if stop.max_cond_Lv is not None else None
+    step = step_for(law, oP, control.dt, block, reference)
     saturated = control.max_v is not None or control.max_w is not None
 
     n = len(cdMc)
@@ -125,26 +211,20 @@ def simulate(
             if on_step is not None:
                 on_step(k, runs, cdMo @ oMc)
             # sensing by the exact sensor; a point outside the field of view is lost too
-            P_c = transform_points(inverse(oMc), oP)
-            ranges = norm(P_c)
+            P_c, ranges = step.sense(oMc)
             _, p_s, visible, inside = sensor.project(P_c)
             visible &= inside
             if cos_half_fov is not None:
                 visible &= P_c[..., 2] > cos_half_fov * ranges
             p_s = runs_inner(p_s)
-            s = fs.value(p_s)
-            e = fs.error(s)
-            e_norm = np.sqrt((e * e).sum(axis=-1))
+            truth = ranges if law.depths.uses_truth else None
+            e_norm, Lhat, v, cond_bound, bound_Lv = step.control(p_s, truth)
             if k == 0:
                 e0 = e_norm
-            truth = ranges if law.depths.uses_truth else None
-            Lhat = np.broadcast_to(law.Lhat(p_s, truth, s), (*e.shape, 6))
-            v, cond_bound = law.velocity_and_cond_bound(Lhat, e)
             seen = visible.all(axis=-1)
-            L_v = Lhat[..., block, block] if block is not None else None
             now = stopping_rule(
                 stop, e_norm, e0,
-                None if L_v is None else exceeds(L_v, cond3_bound(L_v), seen),
+                None if block is None else exceeds(Lhat[..., block, block], bound_Lv, seen),
                 exceeds(Lhat, cond_bound, seen),
             )  # fmt: skip
             now[~seen] = LOST
@@ -162,7 +242,7 @@ def simulate(
             if saturated:
                 ratio = saturation_ratio(v, control.max_v, control.max_w)[..., None]
                 v = np.where(ratio > 1, v / ratio, v)
-            oMc = compose(oMc, exp_twist(v, control.dt))
+            oMc = step.move(oMc, v)
             last_error = e_norm
             k += 1
     return BatchResult(status, steps, final_error, final_cdMc)

@@ -16,12 +16,15 @@
 //
 // runs the initial poses c*Mc of the file POSES (one per line: the translation c*tc (m)
 // and thetau(c*Rc) (rad), six numbers), or A1's initial pose, one after another and over
-// again until SECONDS have passed, then prints
+// again until it has used SECONDS of processor time, then prints
 //
-//     visp VERSION steps STEPS runs RUNS seconds SECONDS steps_per_second RATE
+//     visp VERSION steps STEPS runs RUNS cpu_seconds SECONDS steps_per_cpu_second RATE
+//
+// Processor time, not wall-clock time: on a machine that other work shares, the rate of
+// one core all the same (on an idle one, the wall-clock rate).
 
-#include <chrono>
 #include <cmath>
+#include <ctime>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -121,17 +124,16 @@ int main(int argc, char **argv) {
   std::vector<vpHomogeneousMatrix> initial;
   for (const Pose &p : poses) initial.push_back(homogeneous(p));
 
-  using Clock = std::chrono::steady_clock;
-  const Clock::time_point start = Clock::now();
+  const std::clock_t start = std::clock();
   unsigned long long steps = 0, runs = 0;
   double elapsed = 0.0;
   do {
     steps += servo(initial[runs % initial.size()]);
     ++runs;
-    elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+    elapsed = static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC;
   } while (elapsed < seconds);
   std::cout << "visp " << VISP_VERSION_MAJOR << "." << VISP_VERSION_MINOR << "."
-            << VISP_VERSION_PATCH << " steps " << steps << " runs " << runs << " seconds " << elapsed
-            << " steps_per_second " << steps / elapsed << "\n";
+            << VISP_VERSION_PATCH << " steps " << steps << " runs " << runs << " cpu_seconds "
+            << elapsed << " steps_per_cpu_second " << steps / elapsed << "\n";
   return 0;
 }
