@@ -212,6 +212,19 @@ def test_messages_without_their_channel_or_before_the_metadata_are_refused(
     refused(early, "messages before its 'experiment' metadata")
 
 
+def test_too_many_channels_or_a_topic_too_long_are_refused(tmp_path, experiment_metadata):
+    """A log of replicate has 7 channels at most: their number and their names, which the
+    scan keeps, are bounded."""
+    many = tmp_path / "many.mcap"
+    channels = b"".join(channel(i, f"/c{i}") for i in range(300))
+    many.write_bytes(mcap(metadata("experiment", experiment_metadata), chunk(channels)))
+    refused(many, "more than 256 channels")
+    long = tmp_path / "long.mcap"
+    topic = chunk(channel(1, "/" + "x" * 10_000), "zstd")
+    long.write_bytes(mcap(metadata("experiment", experiment_metadata), topic))
+    refused(long, "a channel topic of 10001 characters")
+
+
 def test_a_foreign_mcap_file_is_refused_at_its_first_chunk(tmp_path):
     """Another tool's recording (no experiment metadata): refused at its first chunk,
     not scanned to its end."""

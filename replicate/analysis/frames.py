@@ -49,11 +49,17 @@ UNIT = ("ps{i}x", "ps{i}y", "ps{i}z")  # /points
 MAX_COLUMNS = 4096
 """The most columns a channel's frame may have (a log of the paper's runs has at most 50)."""
 PIECE_ROWS = 1024
-"""Rows gathered before they become a DataFrame piece: what a Table holds as Python
-objects at any time."""
+"""Rows gathered before they go into the columns: what a Table holds as Python objects at
+any time."""
+FIRST_CAPACITY = 32768
+"""A column's first array (rows): 256 KiB of floats, above malloc's threshold for mapping
+memory of its own, so that the arrays a column outgrows go back to the system, never
+resident; the rows not written are never resident either."""
 MAX_TEXT = 4096
 """The longest string a message field may hold (characters); an image's data excepted."""
 _NUMBER = {float, int}
+_FLOAT = {float}
+_NUMBER_OR_NULL = {float, int, type(None)}
 _DECODE = json.JSONDecoder().decode
 _MAX_INT = 2**63  # a larger integer is no number replicate writes
 
@@ -117,21 +123,26 @@ def numbers(value: Any, field: str, length: int | None = None) -> list[float]:
     if length is not None and len(value) != length:
         raise Foreign(field, f"has {len(value)} items where the log's description says {length}")
     types = set(map(type, value))
-    if types <= {float}:
+    if types <= _FLOAT:
         return value
-    if not types <= {float, int, type(None)}:
-        bad = next(v for v in value if type(v) not in {float, int, type(None)})
+    if not types <= _NUMBER_OR_NULL:
+        bad = next(v for v in value if type(v) not in _NUMBER_OR_NULL)
         raise Foreign(field, f"holds {kind(bad)}, not a number")
     return [number(v, field, nullable=True) for v in value]
 
 
-def matrix(value: Any, field: str, rows: int, width: int) -> list[list[float]]:
-    """``value``, a list of ``rows`` lists of ``width`` numbers each."""
+def matrix(value: Any, field: str, rows: int, width: int) -> list[float]:
+    """``value``, a list of ``rows`` lists of ``width`` numbers each, row after row."""
     if type(value) is not list:
         raise Foreign(field, f"is {kind(value)}, not a list of {rows} lists")
     if len(value) != rows:
         raise Foreign(field, f"has {len(value)} items where the log's description says {rows}")
-    return [numbers(row, field, width) for row in value]
+    for row in value:
+        if type(row) is not list:
+            raise Foreign(field, f"holds {kind(row)}, not a list of {width} numbers")
+        if len(row) != width:
+            raise Foreign(field, f"holds a list of {len(row)} numbers, not {width}")
+    return numbers([x for row in value for x in row], field)
 
 
 def named(field: str, names: Iterable[str]) -> list[str]:
@@ -164,8 +175,8 @@ def _columns(m: Row, key: str, names: tuple[str, ...], nullable: bool = False) -
 
 
 def _per_point(m: Row, key: str, pattern: tuple[str, ...], n_points: int) -> Row:
-    rows = matrix(take(m, key), key, n_points, len(pattern))
-    return dict(zip(_point_columns(pattern, n_points), (x for r in rows for x in r), strict=True))
+    values = matrix(take(m, key), key, n_points, len(pattern))
+    return dict(zip(_point_columns(pattern, n_points), values, strict=True))
 
 
 def _step(m: Row) -> Row:
@@ -323,10 +334,12 @@ class _Column:
     is copied into a larger array)."""
 
     def __init__(self, dtype: np.dtype) -> None:
-        self._data = np.empty(PIECE_ROWS, dtype)
+        self._data = np.empty(FIRST_CAPACITY, dtype)
         self.rows = 0
 
     def append(self, values: np.ndarray) -> None:
+        if not len(values):
+            return
         dtype = _promoted(self._data.dtype, values.dtype)
         if dtype != self._data.dtype:  # rare: a field of another type than before
             self._data = self._data.astype(dtype)

@@ -34,14 +34,14 @@ from replicate.analysis.frames import (
     number,
     numbers,
 )
-from replicate.analysis.scan import EXPERIMENT, MAX_CHUNK_BYTES, LogError, Scan
+from replicate.analysis.scan import EXPERIMENT, FIX, MAX_CHUNK_BYTES, LogError, Scan
 from replicate.cameras import CameraModel
 from replicate.experiments import NAME
 from replicate.features import FEATURE_SETS, make_feature_set
 from replicate.log import RunDescription
 from replicate.status import final_status
 
-FIX = "not a log replicate writes (a foreign or damaged one); give a log written by replicate run"
+NOT_OURS = f"not a log replicate writes (a foreign or damaged one); {FIX}"
 
 
 def read_messages(path: Path, topic: str) -> list[dict[str, Any]]:
@@ -323,7 +323,7 @@ def _metadata(path: Path, scan: Scan) -> tuple[dict[str, Any], RunDescription]:
             first = _first_messages(path, scan.max_chunk_bytes)
         description = described(meta, experiment, first)
     except Foreign as exc:
-        raise LogError(f"{path}: {where}: {exc}; {FIX}") from None
+        raise LogError(f"{path}: {where}: {exc}; {NOT_OURS}") from None
     return {**meta, EXPERIMENT: experiment}, description
 
 
@@ -357,7 +357,9 @@ def load_log(path: Path | str, max_chunk_bytes: int = MAX_CHUNK_BYTES) -> Log:
             try:
                 table.add(log_time, data)
             except Foreign as exc:
-                raise LogError(f"{path}: {topic} message {table.messages}: {exc}; {FIX}") from None
+                raise LogError(
+                    f"{path}: {topic} message {table.messages}: {exc}; {NOT_OURS}"
+                ) from None
     if EXPERIMENT not in scan.metadata and not scan.truncated:
         raise LogError(f"{path}: an MCAP file, but not a log of replicate run (no metadata)")
     metadata, description = described_ or _metadata(path, scan)

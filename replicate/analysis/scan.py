@@ -16,8 +16,9 @@ Nothing is allocated from a size the file claims before it is checked:
   records must be what a chunk holds (schemas, channels and messages, each at least as
   long as its fixed fields) before they are parsed (``LogError`` otherwise: a chunk of
   zeros is refused at its first record, not skipped through 9 bytes at a time);
-- a message on a channel no record declared, or any chunk or message before the
-  ``experiment`` metadata record (which replicate writes first), is a ``LogError``.
+- more than ``MAX_CHANNELS`` channels, a topic longer than ``MAX_TOPIC``, a message on a
+  channel no record declared, or any chunk or message before the ``experiment`` metadata
+  record (which replicate writes first) is a ``LogError``.
 
 A record cut short, a chunk failing its CRC, decompressing to another size than it
 claims, or whose compressed bytes are damaged ends the scan as a cut does: what came
@@ -48,6 +49,11 @@ MAX_CHUNK_BYTES = 16 * 2**20
 """The largest record, and the largest decompressed chunk, a log may hold (bytes): 256
 times the 64 KiB chunks replicate writes, whose largest message (a robot run's PNG image)
 is far smaller; ``replicate analyze|plot|report --max-chunk-mib`` changes it."""
+MAX_CHANNELS = 256
+MAX_TOPIC = 256
+"""The most channels a log may declare, and the longest topic (characters): a log of
+replicate has at most 7 channels, named in docs/log-format.md."""
+FIX = "give a log written by replicate run"
 EXPERIMENT = "experiment"
 """The metadata record replicate writes before any message (``replicate.log.Recorder``)."""
 _HEADER = struct.Struct("<BQ")  # a record's opcode and length
@@ -193,11 +199,11 @@ class Scan:
         if isinstance(record, Metadata):
             self.metadata[record.name] = record.metadata
         elif isinstance(record, Channel):
-            self._topics[record.id] = record.topic
+            self._declare(record)
         elif isinstance(record, Chunk | Message) and EXPERIMENT not in self.metadata:
             raise LogError(
                 f"{self.path}: an MCAP file, but not a log of replicate run (messages before "
-                f"its {EXPERIMENT!r} metadata); give a log written by replicate run"
+                f"its {EXPERIMENT!r} metadata); {FIX}"
             )
         elif isinstance(record, Chunk):
             return self._chunk(record)
@@ -214,23 +220,33 @@ class Scan:
         if problem is not None:
             raise LogError(
                 f"{self.path}: chunk {self._chunks} holds {problem}; not a log replicate "
-                "writes (a foreign or forged file): give a log written by replicate run"
+                f"writes (a foreign or forged file): {FIX}"
             )
         messages = []
         for record in _chunk_records(data):
             if isinstance(record, Channel):
-                self._topics[record.id] = record.topic
+                self._declare(record)
             elif isinstance(record, Message):
                 messages.append(self._raw(record))
         return messages
+
+    def _declare(self, channel: Channel) -> None:
+        """A channel's topic, at most MAX_TOPIC characters, of at most MAX_CHANNELS."""
+        problem = None
+        if len(channel.topic) > MAX_TOPIC:
+            problem = f"a channel topic of {len(channel.topic)} characters (at most {MAX_TOPIC})"
+        elif channel.id not in self._topics and len(self._topics) == MAX_CHANNELS:
+            problem = f"more than {MAX_CHANNELS} channels"
+        if problem is not None:
+            raise LogError(f"{self.path}: {problem}; not a log replicate writes: {FIX}")
+        self._topics[channel.id] = channel.topic
 
     def _raw(self, message: Message) -> Raw:
         topic = self._topics.get(message.channel_id)
         if topic is None:
             raise LogError(
                 f"{self.path}: a message on channel {message.channel_id}, which no channel "
-                "record declares before it; not a log replicate writes: give a log written "
-                "by replicate run"
+                f"record declares before it; not a log replicate writes: {FIX}"
             )
         return topic, message.log_time, message.data
 
