@@ -300,6 +300,25 @@ def test_foreign_json_is_refused_naming_the_channel_and_the_field(good, tmp_path
     assert "give a log written by replicate run" in text
 
 
+def test_transforms_naming_new_frames_in_every_message_are_bounded(tmp_path, experiment_metadata):
+    """/tf's columns are named by its frames: a log naming 100 new ones in each message is
+    refused once the channel passes 4096 columns."""
+
+    def transforms(k: int) -> bytes:
+        frame = {
+            "translation": {"x": 0, "y": 0, "z": 0},
+            "rotation": {"x": 0, "y": 0, "z": 0, "w": 1},
+        }
+        return json.dumps(
+            {"transforms": [frame | {"child_frame_id": f"f{k}_{i}"} for i in range(100)]}
+        ).encode()
+
+    records = channel(1, "/tf") + b"".join(message(1, k, transforms(k)) for k in range(10))
+    path = tmp_path / "tf.mcap"
+    path.write_bytes(mcap(metadata("experiment", experiment_metadata), chunk(records)))
+    refused(path, "/tf message 6:", "makes the channel more than 4096 columns")
+
+
 @pytest.mark.parametrize(
     "data", [b"[1, 2, 3]", b"not json", b"[" * 100_000, b"\xff\xfe", b"1" * 5000]
 )
@@ -509,7 +528,7 @@ def test_report_refuses_a_log_of_another_version_of_the_experiment(filed):
         return meta | {"experiment": json.dumps(experiment)}
 
     rewritten(log, filed / "changed.mcap", gain).replace(log)
-    report_refuses(filed, "it differs in control.gain")
+    report_refuses(filed, "A2.toml in control.gain")
 
 
 def test_report_refuses_a_log_of_the_other_feature_set(filed):

@@ -22,8 +22,8 @@ names; docs/log-format.md lists the fields they come from):
 Every field these read is checked before it is kept: a message that is not a JSON object,
 a field missing, of another type (a string for a number, a number for a list), or of
 another length than the description says is a ``Foreign`` error naming the field. A
-``Table`` keeps a channel's rows in DataFrame pieces of ``PIECE_ROWS`` rows as they come,
-never the decoded messages.
+``Table`` puts a channel's rows into its columns every ``PIECE_ROWS`` rows as they come: it
+keeps the frame, never the decoded messages.
 """
 
 from __future__ import annotations
@@ -366,7 +366,7 @@ class Table:
         self._rows: list[Row] = []
         self._columns: dict[str, _Column] = {}
         self._log_times = array("q")
-        self._extra: set[str] = set()
+        self._known: set[str] = set()
 
     def add(self, log_time: int, data: bytes) -> None:
         """The message ``data`` logged at ``log_time`` (ns); ``Foreign`` for one that is not
@@ -380,6 +380,8 @@ class Table:
             row["t"] = number(m.pop("t"), "t")
         if m:  # fields a later version adds
             row.update(self._extras(m, row))
+        if not row.keys() <= self._known:
+            self._new_columns(row)
         self._rows.append(row)
         self._log_times.append(log_time)
         if len(self._rows) == PIECE_ROWS:
@@ -390,13 +392,17 @@ class Table:
         clash = next((c for c in extra if c in row), None)
         if clash is not None:
             raise Foreign(clash, "repeats a column the channel's own fields fill")
-        for value in extra.values():
-            if isinstance(value, str) and len(value) > MAX_TEXT:
-                raise Foreign(next(iter(extra)), f"holds a string of more than {MAX_TEXT}")
-        self._extra.update(extra)
-        if len(self._extra) > MAX_COLUMNS:
-            raise Foreign(next(iter(extra)), f"makes the channel more than {MAX_COLUMNS} columns")
+        for column, value in extra.items():
+            if isinstance(value, str):
+                text(value, column)
         return extra
+
+    def _new_columns(self, row: Row) -> None:
+        """Count the columns ``row`` adds (field names and /tf's frames come from the log)."""
+        new = row.keys() - self._known
+        self._known |= new
+        if len(self._known) > MAX_COLUMNS:
+            raise Foreign(min(new), f"makes the channel more than {MAX_COLUMNS} columns")
 
     def _flush(self) -> None:
         """The rows gathered so far into the columns (NaN where a row lacks a column)."""

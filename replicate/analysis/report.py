@@ -91,7 +91,7 @@ def _filing_problem(log: Log, exp: Experiment, features: str) -> str | None:
     expected = {k: v for k, v in json.loads(exp.to_json()).items() if k not in VARIABLE}
     differs = _differences(log.experiment, expected, "")
     if differs:
-        return f"its run is not {exp.source or exp.name}'s (it differs in {differs[0][1:]})"
+        return f"its experiment differs from {exp.source or exp.name} in {differs[0][1:]}"
     if log.features != features:
         return f"it is a run of s_{log.features}"
     if log.truncated:
