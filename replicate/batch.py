@@ -195,6 +195,7 @@ def simulate(
     cos_half_fov = None if fov_deg is None else np.cos(np.radians(fov_deg) / 2)
     block = fs.translational_block if stop.max_cond_Lv is not None else None
     step = step_for(law, oP, control.dt, block, reference)
+    compiled = not isinstance(step, NumpyStep)  # so is the sensing (ExactSensor.project)
     saturated = control.max_v is not None or control.max_w is not None
 
     n = len(cdMc)
@@ -212,7 +213,7 @@ def simulate(
                 on_step(k, runs, cdMo @ oMc)
             # sensing by the exact sensor; a point outside the field of view is lost too
             P_c, ranges = step.sense(oMc)
-            _, p_s, visible, inside = sensor.project(P_c)
+            _, p_s, visible, inside = sensor.project(P_c, compiled)
             visible &= inside
             if cos_half_fov is not None:
                 visible &= P_c[..., 2] > cos_half_fov * ranges

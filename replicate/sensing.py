@@ -62,11 +62,14 @@ class ExactSensor:
             raise LostFeature(f"point(s) {_indices(~inside)} outside the image")
         return Measurement(pixels, p_s)
 
-    def project(self, P_c: Array) -> tuple[Array, Array, Array, Array]:
+    def project(self, P_c: Array, compiled: bool = False) -> tuple[Array, Array, Array, Array]:
         """Pixels (..., n, 2), unit vectors (..., n, 3), whether each point has an image, and
         whether its pixel counts as inside the image (always, without ``require_in_image``),
         for points P_c (..., n, 3) in the camera frame: ``measure`` for one run, the batch
-        simulator for many."""
+        simulator for many; ``compiled``, for P_c (runs, n, 3), the camera's compiled batch
+        path (``CameraModel.project_lift_runs``: the same bits, numba needed)."""
+        if compiled:
+            return self.camera.project_lift_runs(P_c, self.require_in_image)
         projectable = self.camera.projectable(P_c)
         pixels = self.camera.project(P_c)
         inside = self.camera.in_image(pixels) if self.require_in_image else True

@@ -12,7 +12,9 @@ pixel is (0, 0).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -95,6 +97,22 @@ class CameraModel:
             return np.ones(r2.shape, dtype=bool)
         return r2 <= 1.0 / (self.xi_m**2 - 1.0)
 
+    def project_lift_runs(
+        self, P_c: Array, require_in_image: bool
+    ) -> tuple[Array, Array, Array, Array]:
+        """The compiled batch path (numba): for points P_c (runs, n, 3), ``project``'s
+        pixels, ``lift``'s unit vectors of them, ``projectable`` and, with
+        ``require_in_image``, ``in_image`` (else True), the same bits as those four, the
+        arrays stored with the run axis innermost (``replicate.batch``)."""
+        m, n = P_c.shape[:2]
+        pixels, p_s = np.empty((m, n, 2), order="F"), np.empty((m, n, 3), order="F")
+        projectable, inside = np.empty((m, n), dtype=bool, order="F"), np.empty((m, n), bool, "F")
+        bounds = np.array([-0.5, self.width - 0.5, -0.5, self.height - 0.5])
+        intrinsics = np.array([self.fu, self.fv, self.u0, self.v0, self.xi_m, 1.0 - self.xi_m**2])
+        _compiled_project_lift()(P_c, intrinsics, bounds, require_in_image, pixels, p_s,
+                                 projectable, inside)  # fmt: skip
+        return pixels, p_s, projectable, inside if require_in_image else np.asarray(True)
+
     def in_image(self, uv: ArrayLike, margin: float = 0.0) -> Array:
         """Whether pixels (..., 2) lie inside the image, at least ``margin`` px from its border
         (the image spans [-0.5, width - 0.5] x [-0.5, height - 0.5])."""
@@ -105,6 +123,45 @@ class CameraModel:
             & (uv[..., 1] >= margin - 0.5)
             & (uv[..., 1] <= self.height - 0.5 - margin)
         )
+
+
+def _project_lift(
+    P_c: Array, intrinsics: Array, bounds: Array, require_in_image: bool, pixels: Array,
+    p_s: Array, projectable: Array, inside: Array,
+) -> None:  # fmt: skip
+    """``CameraModel.project_lift_runs``'s loop: per point, the operations of
+    ``_denominator``, ``projectable``, ``project``, ``in_image`` (margin 0: ``bounds`` are its
+    -0.5, width - 0.5, -0.5, height - 0.5) and ``lift`` in their order; ``intrinsics`` fu,
+    fv, u0, v0, xi_m and 1 - xi_m^2.
+
+    benchmark: 26 us a step of 2000 runs of three points (A1); ExactSensor.project's numpy
+    path 150 us."""
+    fu, fv, u0, v0 = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
+    xi_m, one_minus_xi2 = intrinsics[4], intrinsics[5]
+    for p in range(P_c.shape[1]):
+        for r in range(P_c.shape[0]):
+            X, Y, Z = P_c[r, p, 0], P_c[r, p, 1], P_c[r, p, 2]
+            denom = Z if xi_m == 0 else Z + xi_m * np.sqrt(X * X + Y * Y + Z * Z)
+            projectable[r, p] = denom > 0
+            u, v = fu * (X / denom) + u0, fv * (Y / denom) + v0
+            pixels[r, p, 0], pixels[r, p, 1] = u, v
+            if require_in_image:
+                inside[r, p] = (
+                    (u >= bounds[0]) & (u <= bounds[1]) & (v >= bounds[2]) & (v <= bounds[3])
+                )
+            x, y = (u - u0) / fu, (v - v0) / fv
+            r2 = x * x + y * y
+            eta = (xi_m + np.sqrt(1.0 + one_minus_xi2 * r2)) / (1.0 + r2)
+            p_s[r, p, 0], p_s[r, p, 1], p_s[r, p, 2] = eta * x, eta * y, eta - xi_m
+
+
+@cache
+def _compiled_project_lift() -> Callable[..., None]:
+    """``_project_lift`` compiled by numba (imported on first use: it takes a while)."""
+    from numba import njit
+
+    kernel = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
+    return njit(**kernel)(_project_lift)
 
 
 def intrinsics(c: Table, xi_m: float) -> CameraModel:
