@@ -173,15 +173,12 @@ def _check_indices(exp: Experiment) -> None:
         raise ExperimentError(f"faults.hide.point: expected a point index in 0..{n - 1}")
 
 
-def _check_view(exp: Experiment) -> None:
-    """Every point in front of the desired and the initial camera, neither in the target's
+def _check_view(points: Array, camera: CameraModel, cdMo: Pose, cdMc: Pose) -> None:
+    """Every point in front of the desired and the initial camera, neither in the points'
     plane: the geometry the features need, refused in one line before anything runs."""
-    for what, cMo in (
-        ("desired", exp.cdMo.M),
-        ("initial", inverse(exp.cdMc.M) @ exp.cdMo.M),
-    ):
-        P_c = transform_points(cMo, exp.points)
-        behind = np.flatnonzero(~exp.camera.projectable(P_c))
+    for what, cMo in (("desired", cdMo.M), ("initial", inverse(cdMc.M) @ cdMo.M)):
+        P_c = transform_points(cMo, points)
+        behind = np.flatnonzero(~camera.projectable(P_c))
         if len(behind):
             raise ExperimentError(
                 f"{what} pose: point(s) {', '.join(map(str, behind))} behind the camera; "
@@ -202,8 +199,9 @@ def parse(
     type, range and default of every key read (``config.Table``)."""
     t = Table(data, "", ranges)
     platform = PLATFORMS[t.choice("platform", PLATFORMS.names())]
-    points = _points(t)
-    cdMo = Pose.read(t, "desired")
+    points, camera = _points(t), read_camera(t)
+    cdMo, cdMc = Pose.read(t, "desired"), Pose.read(t, "initial")
+    _check_view(points, camera, cdMo, cdMc)  # before any feature is computed at these poses
     control = Control.read(t)
     exp = Experiment(
         name=_name(t),
@@ -212,10 +210,10 @@ def parse(
         features=_features(t, points, cdMo, control.pair),
         seed=t.count("seed", 0, minimum=0, maximum=2**63 - 1),
         paper=Paper.read(t),
-        camera=read_camera(t),
+        camera=camera,
         points=points,
         cdMo=cdMo,
-        cdMc=Pose.read(t, "initial"),
+        cdMc=cdMc,
         control=control,
         stop=Stop.read(t),
         platform_config=platform.read(t),
@@ -225,7 +223,6 @@ def parse(
     if exp.faults.blob is not None and not platform.renders:
         raise ExperimentError("faults.blob needs rendered images: use it in a robot experiment")
     _check_indices(exp)
-    _check_view(exp)
     platform.check(exp)
     t.done()
     return exp

@@ -59,12 +59,49 @@ BAD_FILES = {
     ),
     "bad choice": (edited('matrix = "current"', 'matrix = "curent"'), "choose one of"),
     "wrong type": (edited("max_steps = 5000", 'max_steps = "many"'), "expected int"),
+    # issue 15's examples: non-finite and extreme numbers, booleans, geometry, paths
+    "huge dt": (edited("dt = 0.01", "dt = 1e12"), "control.dt must be in (0, 10]"),
+    "infinite dt": (edited("dt = 0.01", "dt = inf"), "expected a finite number"),
+    "infinite gain": (edited("gain = 1.0", "gain = inf"), "expected a finite number"),
+    "nan in a point": (edited("[0.0, 0.5, 0.3], ", "[nan, 0.5, 0.3], "), "finite"),
+    "true in a point": (edited("[0.0, 0.5, 0.3], ", "[true, 0.5, 0.3], "), "scene.points"),
+    "true in pair": (edited("pair = [0, 1]", "pair = [true, 1]"), "control.pair"),
+    "nan noise": (edited("seed = 0", "seed = 0\n[faults]\npixel_noise_px = nan"), "finite"),
+    "negative seed": (edited("seed = 0", "seed = -1"), "seed must be an integer in [0"),
+    "nested 5000 deep": ("x = " + "[" * 5000 + "]" * 5000, "nested too deeply"),
+    "target behind the desired camera": (
+        edited("translation = [0.0, 0.0, 2.35]", "translation = [0.0, 0.0, -2.35]"),
+        "desired pose: point(s) 0, 1, 2 behind the camera",
+    ),
+    "camera in the points' plane": (  # a fish-eye sees there; the features are undefined
+        edited("translation = [0.0, 0.0, 2.35]", "translation = [0.0, 0.0, -0.3]").replace(
+            'model = "perspective"', 'model = "unified"\nxi_m = 1.71'
+        ),
+        "desired pose: the camera centre lies in the plane of the points",
+    ),
+    "a name that leaves logs/": (edited('name = "A1"', 'name = "../../x"'), "not a plain name"),
+    "claims that are not strings": (
+        edited("[paper.claims]", "[paper.claims]\nus = [1, 2]"),
+        "paper.claims",
+    ),
+}
+B1 = (EXPERIMENTS_DIR / "B1.toml").read_text()
+ROBOT_BAD_FILES = {  # refused by run before pybullet starts (sweeps refuse robot files anyway)
+    "supersampling 1000": (
+        B1.replace("supersampling = 2", "supersampling = 1000"),
+        "vision.supersampling must be an integer in [1, 8]",
+    ),
+    "a 100000 px image": (B1.replace("width = 640", "width = 100000"), "camera.width"),
+    "a physics step of 10 ns": (
+        B1.replace("physics_dt = 0.002", "physics_dt = 1e-8"),
+        "whole multiple (1 to 1000)",
+    ),
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD_FILES))
+@pytest.mark.parametrize("case", sorted(BAD_FILES | ROBOT_BAD_FILES))
 def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
-    text, message = BAD_FILES[case]
+    text, message = (BAD_FILES | ROBOT_BAD_FILES)[case]
     path = tmp_path / "bad.toml"
     path.write_text(text)
     result = replicate("run", str(path), "--quiet", cwd=tmp_path)
