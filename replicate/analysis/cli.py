@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from replicate.analysis.outputs import check_files, check_folder
+from replicate.analysis.scan import MAX_CHUNK_BYTES
 from replicate.errors import UsageError
 
 if TYPE_CHECKING:
@@ -31,8 +32,7 @@ if TYPE_CHECKING:
 # The commands import pandas, matplotlib and the runner when they run, not when
 # ``replicate`` starts: ``replicate run`` and ``list`` stay quick.
 FORMATS = ("png", "svg", "pdf")
-DEFAULT_CHUNK_MIB = 16  # replicate.analysis.scan.MAX_CHUNK_BYTES, without importing it
-MAX_CHUNK_MIB = 2**16
+MAX_CHUNK_MIB = 2**16  # the largest --max-chunk-mib: 64 GiB
 WRITERS: dict[str, Callable[[pd.DataFrame, Path], None]] = {
     "csv": lambda df, path: df.to_csv(path, index=False),
     "parquet": lambda df, path: df.to_parquet(path, index=False),
@@ -96,7 +96,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from replicate.analysis.report import existing_logs, log_paths, report_html, run_experiments
     from replicate.experiments import available, load, resolve
-    from replicate.log import check_output
 
     experiments = [resolve(n) for n in args.experiments] or [load(p) for p in available()]
     folder = args.log_dir if args.logs is None else args.logs
@@ -105,11 +104,22 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.logs is not None:
         sections = existing_logs(experiments, args.logs, args.max_chunk_bytes)
     else:
-        for path in logs:
-            check_output(path)
+        _check_logs(logs)
         sections = run_experiments(experiments, args.log_dir, args.max_chunk_bytes)
     _writing(args.out, lambda p: p.write_text(report_html(sections), encoding="utf-8"))
     return 0
+
+
+def _check_logs(paths: Sequence[Path]) -> None:
+    """The logs ``report`` will write, checked before the first run as ``replicate run``
+    checks its own (``replicate.log.check_output``)."""
+    from replicate.log import check_output
+
+    for path in paths:
+        try:
+            check_output(path)
+        except UsageError as exc:
+            raise UsageError(str(exc).replace("--out", "--log-dir")) from None
 
 
 def max_chunk_mib(text: str) -> int:
@@ -130,10 +140,10 @@ def _limit(p: argparse.ArgumentParser) -> None:
         "--max-chunk-mib",
         dest="max_chunk_bytes",
         type=max_chunk_mib,
-        default=DEFAULT_CHUNK_MIB * 2**20,
+        default=MAX_CHUNK_BYTES,
         metavar="MIB",
         help=f"the largest record or decompressed chunk a log may hold (default "
-        f"{DEFAULT_CHUNK_MIB}); a larger one is refused as damaged or hostile",
+        f"{MAX_CHUNK_BYTES // 2**20}); a larger one is refused as damaged or hostile",
     )
 
 
