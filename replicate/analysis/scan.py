@@ -36,6 +36,7 @@ from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO
 
+import lz4.frame  # installed with mcap, as zstandard is
 import zstandard
 from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
@@ -123,8 +124,6 @@ def _decompressed(chunk: Chunk) -> bytes:
         if chunk.compression == "zstd":
             data = zstandard.ZstdDecompressor().stream_reader(chunk.data).read(size + 1)
         elif chunk.compression == "lz4":
-            import lz4.frame  # mcap's own optional dependency, as lz4 chunks are optional
-
             data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
         elif chunk.compression == "":
             data = chunk.data
