@@ -113,3 +113,4 @@ CHANNELS.add("image", Channel("/image", foxglove.COMPRESSED_IMAGE, _image))
 CHANNELS.add(
     "camera_calibration", Channel("/camera_calibration", foxglove.CAMERA_CALIBRATION, _calibration)
 )
+CHANNELS.add("image_annotations", "replicate.annotations:CHANNEL")

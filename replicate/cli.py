@@ -27,6 +27,7 @@ from replicate.experiments import (
     robots_shipped,
 )
 from replicate.features import FEATURE_SETS
+from replicate.live import run_live
 from replicate.log import check_output
 from replicate.parallel import Job, run_jobs
 from replicate.platforms import PLATFORMS
@@ -124,7 +125,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_output(path, args.force)
     jobs = [Job(exp, features, path) for (exp, features), path in zip(runs, paths, strict=True)]
     with Interrupts() as interrupts:
-        for job, summary in run_jobs(jobs, args.workers, interrupts, not args.quiet):
+        if args.live is None:
+            results = run_jobs(jobs, args.workers, interrupts, not args.quiet)
+        else:  # one process serves the port: the runs one after the other
+            results = run_live(jobs, args.live, interrupts, not args.quiet)
+        for job, summary in results:
             print("\n".join(summary_lines(job.exp.name, job.features, summary)))
             print(f"  log               {job.log}")
         if interrupts.received is not None:  # the shell's convention: 128 + signal
@@ -141,6 +146,14 @@ def workers(text: str) -> int:
         value = 0
     if not 1 <= value <= limit:
         raise argparse.ArgumentTypeError(f"expected an integer from 1 to {limit}, got {text!r}")
+    return value
+
+
+def port(text: str) -> int:
+    """--live PORT: an integer from 0 (any free port) to 65535."""
+    value = int(text) if text.isdigit() else -1
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port from 0 to 65535, got {text!r}")
     return value
 
 
@@ -191,6 +204,11 @@ def parser() -> argparse.ArgumentParser:
         "--renderer", choices=RENDERERS,
         help="draw the images with OpenGL (gl), pybullet's TinyRenderer (tiny), or OpenGL "
         "where it can (auto, the default of the experiment files)",
+    )  # fmt: skip
+    p.add_argument(
+        "--live", nargs="?", const=8765, type=port, metavar="PORT",
+        help="serve the run to Foxglove while it runs (Foxglove WebSocket on 127.0.0.1:PORT, "
+        "8765 by default; the log is written too; one run at a time; needs the [live] extra)",
     )  # fmt: skip
     p.set_defaults(func=cmd_run)
     for module in COMMAND_MODULES:

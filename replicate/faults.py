@@ -16,7 +16,7 @@ blob inside a gate is ambiguous, never silently taken for the point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import cv2
@@ -122,7 +122,7 @@ class FaultySensor:
         if self.faults.pixel_noise_px == 0:
             return meas
         pixels = meas.pixels + self.rng.normal(0.0, self.faults.pixel_noise_px, meas.pixels.shape)
-        return Measurement(pixels, self.camera.lift(pixels), meas.held)
+        return replace(meas, pixels=pixels, p_s=self.camera.lift(pixels))
 
     def _painted(self, obs: Observation, k: int) -> np.ndarray:
         image = obs.image.copy()

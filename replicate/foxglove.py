@@ -1,13 +1,18 @@
 """Foxglove's well-known message types in their JSON-Schema form, and their payloads, so that
-logs open in Foxglove with images, calibration and transforms working.
+logs open in Foxglove with images, calibration, annotations, transforms, joints and the
+robot's model working.
 
-The schemas restate those published by Foxglove (github.com/foxglove/schemas,
-schemas/jsonschema); bytes travel as base64 strings, as JSON encoding requires.
+The schemas restate those published by Foxglove (github.com/foxglove/foxglove-sdk,
+schemas/jsonschema); bytes travel as base64 strings, as JSON encoding requires. The robot
+description is a ``std_msgs/String``: the one schema the URDF layer of Foxglove's 3D panel
+reads from a topic.
 """
 
 from __future__ import annotations
 
 import base64
+import xml.etree.ElementTree as ET
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -16,6 +21,9 @@ from numpy.typing import NDArray
 
 from replicate.cameras import CameraModel
 from replicate.geometry import Array
+
+KB_ORDER = 4
+"""kannala_brandt's coefficients k1..k4: theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8)."""
 
 _TIME = {
     "type": "object",
@@ -27,6 +35,27 @@ _TIME = {
 }
 _NUMBERS = {"type": "array", "items": {"type": "number"}}
 _XYZ = {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}
+_NUMBER = {"type": "number"}
+_COLOR = {
+    "title": "foxglove.Color",
+    "type": "object",
+    "properties": {c: _NUMBER for c in "rgba"},
+    "required": list("rgba"),
+}
+_POINT2 = {
+    "title": "foxglove.Point2",
+    "type": "object",
+    "properties": {"x": _NUMBER, "y": _NUMBER},
+    "required": ["x", "y"],
+}
+_POINTS_TYPE = {  # foxglove.PointsAnnotationType
+    "title": "foxglove.PointsAnnotationType",
+    "oneOf": [
+        {"title": name, "const": value}
+        for value, name in enumerate(["UNKNOWN", "POINTS", "LINE_LOOP", "LINE_STRIP", "LINE_LIST"])
+    ],
+}
+POINTS, LINE_STRIP = 1, 3
 
 COMPRESSED_IMAGE = {
     "title": "foxglove.CompressedImage",
@@ -81,6 +110,104 @@ FRAME_TRANSFORMS = {
 }
 
 
+IMAGE_ANNOTATIONS = {
+    "title": "foxglove.ImageAnnotations",
+    "description": "Array of annotations for a 2D image",
+    "type": "object",
+    "properties": {
+        "circles": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.CircleAnnotation",
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "position": _POINT2,
+                    "diameter": _NUMBER,
+                    "thickness": _NUMBER,
+                    "fill_color": _COLOR,
+                    "outline_color": _COLOR,
+                },
+                "required": [
+                    "timestamp", "position", "diameter", "thickness", "fill_color", "outline_color"
+                ],
+            },
+        },
+        "points": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.PointsAnnotation",
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "type": _POINTS_TYPE,
+                    "points": {"type": "array", "items": _POINT2},
+                    "outline_color": _COLOR,
+                    "outline_colors": {"type": "array", "items": _COLOR},
+                    "fill_color": _COLOR,
+                    "thickness": _NUMBER,
+                },
+                "required": [
+                    "timestamp", "type", "points", "outline_color", "outline_colors",
+                    "fill_color", "thickness",
+                ],
+            },
+        },
+        "texts": {"type": "array", "items": {"title": "foxglove.TextAnnotation", "type": "object"}},
+    },
+    "required": ["circles", "points", "texts"],
+}  # fmt: skip
+JOINT_STATES = {
+    "title": "foxglove.JointStates",
+    "description": "The state of a set of joints at a given time.",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "joints": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.JointState",
+                "type": "object",
+                "properties": {
+                    "name": {"type": "string"},
+                    "position": _NUMBER,
+                    "velocity": _NUMBER,
+                },
+                "required": ["name"],
+            },
+        },
+    },
+    "required": ["timestamp", "joints"],
+}
+POSES_IN_FRAME = {
+    "title": "foxglove.PosesInFrame",
+    "description": "An array of timestamped poses for an object or reference frame in 3D space",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "poses": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.Pose",
+                "type": "object",
+                "properties": {
+                    "position": {"type": "object", "properties": _XYZ},
+                    "orientation": {"type": "object", "properties": {**_XYZ, "w": _NUMBER}},
+                },
+            },
+        },
+    },
+}
+STRING = {
+    "title": "std_msgs/String",
+    "description": "A string: the URDF text, which Foxglove's URDF layer reads from a topic",
+    "type": "object",
+    "properties": {"data": {"type": "string"}},
+    "required": ["data"],
+}
+
+
 def timestamp(t: float) -> dict[str, int]:
     ns = round(t * 1e9)
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
@@ -100,38 +227,185 @@ def compressed_image(t: float, frame_id: str, image: NDArray[np.uint8]) -> dict[
 
 
 def camera_calibration(t: float, frame_id: str, camera: CameraModel) -> dict[str, Any]:
-    """The linear part of the camera model (K, P); the unified model's xi_m has no Foxglove
-    field and is stated in the experiment metadata (camera.xi_m)."""
-    K = camera.K
+    """The camera as Foxglove models it: the perspective camera as ``plumb_bob`` without
+    distortion; the unified model (xi_m > 0) as ``kannala_brandt`` (OpenCV's fisheye), its
+    focal lengths those at the image centre, f / (1 + xi_m), and k1..k4 fitted to its
+    radial mapping (``kannala_brandt``)."""
+    K, model, D = camera.K, "plumb_bob", [0.0] * 5
+    if camera.xi_m:
+        K = K @ np.diag([1 / (1 + camera.xi_m), 1 / (1 + camera.xi_m), 1.0])
+        model, D = "kannala_brandt", kannala_brandt(camera)[0].tolist()
     return {
         "timestamp": timestamp(t),
         "frame_id": frame_id,
         "width": camera.width,
         "height": camera.height,
-        "distortion_model": "plumb_bob",
-        "D": [0.0] * 5,
+        "distortion_model": model,
+        "D": D,
         "K": K.ravel().tolist(),
         "R": np.eye(3).ravel().tolist(),
         "P": np.hstack([K, np.zeros((3, 1))]).ravel().tolist(),
     }
 
 
-def frame_transforms(t: float, transforms: dict[tuple[str, str], Array]) -> dict[str, Any]:
-    """foxglove.FrameTransforms from {(parent, child): parentMchild}."""
+def kannala_brandt(camera: CameraModel, samples: int = 256) -> tuple[Array, float]:
+    """k1..k4 of the kannala_brandt model, with focal lengths f / (1 + xi_m), that best fit
+    the unified model's normalised radius r(theta) = sin theta / (cos theta + xi_m): least
+    squares of theta (1 + k1 theta^2 + ... + k4 theta^8) against (1 + xi_m) r(theta) over
+    the angles from the optical axis to the image's farthest corner; and the largest
+    error left there, in pixels."""
+    w, h = camera.width - 1, camera.height - 1
+    corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], dtype=float)
+    theta_max = float(np.arccos(np.clip(camera.lift(corners)[:, 2], -1, 1)).max())
+    theta = np.linspace(theta_max / samples, theta_max, samples)
+    scaled = (1 + camera.xi_m) * np.sin(theta) / (np.cos(theta) + camera.xi_m)
+    powers = np.column_stack([theta ** (2 * i + 3) for i in range(KB_ORDER)])
+    k = np.linalg.lstsq(powers, scaled - theta, rcond=None)[0]
+    f = max(camera.fu, camera.fv) / (1 + camera.xi_m)
+    return k, float(np.abs(theta + powers @ k - scaled).max() * f)
+
+
+def quaternion(M: Array) -> dict[str, float]:
+    """The rotation of the 4x4 transform M as Foxglove's {x, y, z, w}."""
     from scipy.spatial.transform import Rotation  # on first use: scipy is 0.2 s of start-up
 
+    qx, qy, qz, qw = Rotation.from_matrix(M[:3, :3]).as_quat()
+    return {"x": float(qx), "y": float(qy), "z": float(qz), "w": float(qw)}
+
+
+def vector(p: Array) -> dict[str, float]:
+    """A 3-vector as Foxglove's {x, y, z}."""
+    return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
+
+
+def frame_transforms(t: float, transforms: dict[tuple[str, str], Array]) -> dict[str, Any]:
+    """foxglove.FrameTransforms from {(parent, child): parentMchild}."""
     stamp = timestamp(t)
-    items = []
-    for (parent, child), M in transforms.items():
-        qx, qy, qz, qw = Rotation.from_matrix(M[:3, :3]).as_quat()
-        x, y, z = M[:3, 3]
-        items.append(
-            {
-                "timestamp": stamp,
-                "parent_frame_id": parent,
-                "child_frame_id": child,
-                "translation": {"x": float(x), "y": float(y), "z": float(z)},
-                "rotation": {"x": float(qx), "y": float(qy), "z": float(qz), "w": float(qw)},
-            }
-        )
+    items = [
+        {
+            "timestamp": stamp,
+            "parent_frame_id": parent,
+            "child_frame_id": child,
+            "translation": vector(M[:3, 3]),
+            "rotation": quaternion(M),
+        }
+        for (parent, child), M in transforms.items()
+    ]
     return {"transforms": items}
+
+
+def poses_in_frame(t: float, frame_id: str, poses: list[Array]) -> dict[str, Any]:
+    """foxglove.PosesInFrame of 4x4 poses in ``frame_id``, to 1e-4 (0.1 mm, a quaternion's
+    components), enough for a drawing."""
+
+    def rounded(xyz: dict[str, float]) -> dict[str, float]:
+        return {axis: round(value, 4) for axis, value in xyz.items()}
+
+    return {
+        "timestamp": timestamp(t),
+        "frame_id": frame_id,
+        "poses": [
+            {"position": rounded(vector(M[:3, 3])), "orientation": rounded(quaternion(M))}
+            for M in poses
+        ],
+    }
+
+
+def joint_states(t: float, names: tuple[str, ...], q: Array, dq: Array) -> dict[str, Any]:
+    """foxglove.JointStates: each joint's name, position (rad) and velocity (rad/s)."""
+    return {
+        "timestamp": timestamp(t),
+        "joints": [
+            {"name": name, "position": float(q_j), "velocity": float(dq_j)}
+            for name, q_j, dq_j in zip(names, q, dq, strict=True)
+        ],
+    }
+
+
+def color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    """A foxglove.Color, components from 0 to 1."""
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+CLEAR = color(0.0, 0.0, 0.0, 0.0)
+
+
+def point2(uv: Array) -> dict[str, float]:
+    """A pixel in Foxglove's image coordinates, whose origin is the top-left corner of the
+    top-left pixel: OpenCV's (u, v), which puts that pixel's centre at (0, 0), plus 0.5;
+    to 0.01 px, enough for a drawing."""
+    return {"x": round(float(uv[0]) + 0.5, 2), "y": round(float(uv[1]) + 0.5, 2)}
+
+
+def circle(t: float, uv: Array, radius: float, outline: dict[str, float]) -> dict[str, Any]:
+    """A foxglove.CircleAnnotation of ``radius`` px about the pixel ``uv``, unfilled."""
+    return {
+        "timestamp": timestamp(t),
+        "position": point2(uv),
+        "diameter": 2.0 * radius,
+        "thickness": 1.0,
+        "fill_color": CLEAR,
+        "outline_color": outline,
+    }
+
+
+def points(
+    t: float, kind: int, uv: Array, outline: dict[str, float], thickness: float
+) -> dict[str, Any]:
+    """A foxglove.PointsAnnotation of ``kind`` (POINTS, LINE_STRIP) through the pixels uv."""
+    return {
+        "timestamp": timestamp(t),
+        "type": kind,
+        "points": [point2(p) for p in uv],
+        "outline_color": outline,
+        "outline_colors": [],
+        "fill_color": outline,
+        "thickness": thickness,
+    }
+
+
+def robot_description(urdf: Path) -> tuple[str, str] | None:
+    """The URDF as Foxglove's URDF layer draws it from a topic, and its root link: the
+    visuals and joints only (no inertia, no collision shapes), or None for a URDF with
+    meshes, whose relative paths a topic cannot resolve."""
+    root = ET.parse(urdf).getroot()
+    if root.find(".//visual/geometry/mesh") is not None:
+        return None
+    for link in root.iter("link"):
+        for element in [*link.findall("inertial"), *link.findall("collision")]:
+            link.remove(element)
+    for element in root.iter():
+        element.tail = None
+        if element.text is not None and not element.text.strip():
+            element.text = None
+    children = {j.find("child").get("link") for j in root.iter("joint")}
+    base = next(link.get("name") for link in root.iter("link") if link.get("name") not in children)
+    return ET.tostring(root, encoding="unicode"), base
+
+
+class Thinned:
+    """A run's history of one value per step, at most ``limit`` entries kept: past that
+    every other one is dropped and the step between entries doubles; ``items`` ends with
+    the last value added, so a message that repeats the history stays small however long
+    the run."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self._kept: list[Any] = []
+        self._stride = 1
+        self._last: Any = None
+
+    def add(self, k: int, value: Any) -> None:
+        """The value of step k (steps in order from 0)."""
+        self._last = value
+        if k % self._stride:
+            return
+        self._kept.append(value)
+        if len(self._kept) > self.limit:
+            self._kept = self._kept[::2]
+            self._stride *= 2
+
+    def items(self) -> list[Any]:
+        if not self._kept:
+            return []
+        return self._kept if self._kept[-1] is self._last else [*self._kept, self._last]

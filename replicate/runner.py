@@ -64,14 +64,16 @@ def run(
     log_path: Path,
     progress: bool = False,
     interrupted: Callable[[], str | None] | None = None,
+    recorder: Callable[[Path, str, RunDescription], Recorder] = Recorder,
 ) -> RunSummary:
-    """One run of ``exp`` with ``features``, logged to ``log_path``; ``interrupted()``
+    """One run of ``exp`` with ``features``, logged to ``log_path`` by ``recorder`` (a
+    Recorder, or one that also serves the run live: replicate.live); ``interrupted()``
     (polled every step) ends it with status interrupted and its reason. The progress bar
     counts steps and shows |e|, with no total: a run's length is not known in advance."""
     setup = build(exp, features)
     try:
         with (
-            Recorder(log_path, exp.to_json(), setup.description(len(exp.points))) as recorder,
+            recorder(log_path, exp.to_json(), setup.description(len(exp.points))) as log,
             tqdm(
                 desc=f"{exp.name} s_{features}", unit="step", disable=None if progress else True,
                 leave=False,
@@ -84,8 +86,8 @@ def run(
                     bar.set_postfix_str(f"|e|={e_norm:.2e}", refresh=False)
 
             return servo(
-                setup.platform, setup.sensor, setup.law, exp.stop, exp.control, recorder,
-                on_step, interrupted,
+                setup.platform, setup.sensor, setup.law, exp.stop, exp.control, log, on_step,
+                interrupted,
             )  # fmt: skip
     finally:
         setup.platform.close()

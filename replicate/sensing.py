@@ -31,11 +31,15 @@ class LostFeature(Exception):
 @dataclass(frozen=True)
 class Measurement:
     """Pixels (n, 2) of the servoed points and their unit vectors p_s (n, 3); ``held``: the
-    points the tracker held at their last position (not seen in this image)."""
+    points the tracker held at their last position (not seen in this image); where a
+    tracker measured them (``ImageSensor``), ``gate_centres`` (n, 2), the pixels about which
+    it looked for each point (its last positions), within ``gate_px``."""
 
     pixels: Array
     p_s: Array
     held: tuple[int, ...] = ()
+    gate_centres: Array | None = None
+    gate_px: float = 0.0
 
 
 class Sensor(Protocol):
@@ -95,13 +99,16 @@ class ImageSensor:
         if obs.image is None:
             raise ValueError("ImageSensor: the platform rendered no image")
         dots = detect_dots(obs.image, self.min_area_px, self.max_area_px)
+        centres = self.tracker.positions
         try:
             pixels = self.tracker.update(dots.centroids)
         except TrackingLost as exc:
             raise LostFeature(self._lost_message(exc, obs)) from None
         except TrackingError as exc:
             raise LostFeature(str(exc)) from None
-        return Measurement(pixels, self.camera.lift(pixels), self.tracker.held)
+        return Measurement(
+            pixels, self.camera.lift(pixels), self.tracker.held, centres, self.tracker.gate
+        )
 
     def _lost_message(self, exc: TrackingLost, obs: Observation) -> str:
         """The tracker's message, or, for points whose true centre projects within

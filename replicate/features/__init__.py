@@ -10,6 +10,9 @@ module with a factory ``(p_star, pair) -> FeatureSet``, registered here with one
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
 
 from replicate.features.base import Feature, FeatureSet
 from replicate.geometry import Array
@@ -27,7 +30,7 @@ FEATURE_SETS.add("us", "replicate.features.unit_sphere:unit_sphere_set")
 
 def make_feature_set(name: str, p_star: Array, pair: tuple[int, int] = (0, 1)) -> FeatureSet:
     """The feature set ``name`` with its desired value at the unit vectors p_star."""
-    return FEATURE_SETS[name](p_star, pair)
+    return replace(FEATURE_SETS[name](p_star, pair), p_star=np.array(p_star, dtype=float))
 
 
 __all__ = ["FEATURE_SETS", "Feature", "FeatureSet", "FeatureSetFactory", "make_feature_set"]

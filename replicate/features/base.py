@@ -34,7 +34,8 @@ class FeatureSet:
 
     ``name`` is the set's short name in logs and on the command line; ``s_star`` the value
     at the desired pose; ``translational_block`` the rows and columns of L whose condition
-    number is reported as cond(L_v) (None where the set has no such block).
+    number is reported as cond(L_v) (None where the set has no such block); ``p_star`` the
+    desired unit vectors it was built at.
     """
 
     name: str
@@ -42,6 +43,8 @@ class FeatureSet:
     s_star: Array
     labels: tuple[str, ...]
     translational_block: slice | None = None
+    p_star: Array | None = None
+    """The desired unit vectors s_star was computed at (``make_feature_set``)."""
 
     def value(self, p_s: Array) -> Array:
         """s, shape (..., dim)."""

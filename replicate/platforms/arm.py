@@ -38,6 +38,8 @@ if TYPE_CHECKING:
     from replicate.experiments import Experiment
     from replicate.platforms.arm_config import ArmConfig
 
+CAMERA_PATH_POSES = 64
+"""The most camera poses /camera_path holds (foxglove.Thinned)."""
 JOINTS_SCHEMA = {
     "title": "replicate.Joints",
     "description": "Joint angles (rad) and velocities (rad/s) of the arm.",
@@ -84,6 +86,8 @@ class Arm:
         self.dq_commanded = np.zeros(len(self.joint_ids))
         self.k = 0
         self._seen: Observation | None = None  # this period's observation, until apply()
+        self.description = foxglove.robot_description(self.model.urdf_path)
+        self.camera_path = foxglove.Thinned(CAMERA_PATH_POSES)
 
     def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
         try:
@@ -131,7 +135,26 @@ class Arm:
         q, dq = self.joints()
         fMe = self.fMe()
         fMc = fMe @ self.eMc
-        t = self.k * self.dt
+        telemetry = self._telemetry(self.k * self.dt, q, dq, fMe)
+        obs = self._observation(fMc, telemetry)
+        obs.stop = self._joint_limit(q)
+        return obs
+
+    def _telemetry(self, t: float, q: Array, dq: Array, fMe: Array) -> dict[str, Any]:
+        """The arm's channels at step k: /joints, /joint_states (what Foxglove's URDF layer
+        reads), /tf (with the URDF's root link on base, where the layer hangs the model),
+        /camera_path (the true camera's poses so far) and, at step 0, /robot_description."""
+        fMc = fMe @ self.eMc
+        self.camera_path.add(self.k, fMc)
+        transforms = {
+            ("world", "base"): np.eye(4),
+            ("base", "e"): fMe,
+            ("e", "camera"): self.eMc,
+            ("base", "target"): self.fMo,
+            ("base", "desired_camera"): self.fMcd,
+        }
+        if self.description is not None:
+            transforms["base", self.description[1]] = np.eye(4)
         telemetry: dict[str, Any] = {
             "/joints": (
                 JOINTS_SCHEMA,
@@ -143,23 +166,19 @@ class Arm:
                     "dq_measured": dq.tolist(),
                 },
             ),
-            "/tf": (
-                foxglove.FRAME_TRANSFORMS,
-                foxglove.frame_transforms(
-                    t,
-                    {
-                        ("world", "base"): np.eye(4),
-                        ("base", "e"): fMe,
-                        ("e", "camera"): self.eMc,
-                        ("base", "target"): self.fMo,
-                        ("base", "desired_camera"): self.fMcd,
-                    },
-                ),
+            "/joint_states": (
+                foxglove.JOINT_STATES,
+                foxglove.joint_states(t, self.joint_names, q, dq),
+            ),
+            "/tf": (foxglove.FRAME_TRANSFORMS, foxglove.frame_transforms(t, transforms)),
+            "/camera_path": (
+                foxglove.POSES_IN_FRAME,
+                foxglove.poses_in_frame(t, "base", self.camera_path.items()),
             ),
         }
-        obs = self._observation(fMc, telemetry)
-        obs.stop = self._joint_limit(q)
-        return obs
+        if self.k == 0 and self.description is not None:
+            telemetry["/robot_description"] = (foxglove.STRING, {"data": self.description[0]})
+        return telemetry
 
     def _joint_limit(self, q: Array) -> tuple[str, str] | None:
         """("joint_limit", reason) when a joint is within arm.joint_margin_deg of a limit."""
