@@ -54,3 +54,13 @@ def test_log_times_are_simulated_time_in_ns(shipped_runs):
     with log.open("rb") as f:
         stamps = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=["/servo"])]
     assert stamps[:3] == [0, 10_000_000, 20_000_000]
+
+
+def test_logs_are_strict_json_with_non_finite_numbers_as_null():
+    import json
+
+    from replicate.log import encode
+
+    data = encode({"a": float("nan"), "b": [1.0, float("inf"), {"c": -float("inf")}], "d": 2.5})
+    assert json.loads(data) == {"a": None, "b": [1.0, None, {"c": None}], "d": 2.5}
+    json.loads(data, parse_constant=lambda token: pytest.fail(f"{token} in the log"))
