@@ -197,3 +197,14 @@ def test_the_controller_sees_the_truth_only_where_its_depth_model_uses_it():
     hidden_truth = StubPlatform(points_c=P_CD * 2.0)
     _, rec_tb, _ = run(lambda k: OFF, hidden_truth, replace(STOP, max_steps=3))
     assert rec_ta.topic("/servo")[0]["v"] != rec_tb.topic("/servo")[0]["v"]
+
+
+def test_a_pose_or_image_that_becomes_non_finite_ends_the_run_as_diverged():
+    broken = StubPlatform(cdMc=np.full((4, 4), np.nan))
+    summary, rec, _ = run(lambda k: OFF, platform=broken)
+    assert (summary.status, summary.steps) == (Status.DIVERGED, 0)
+    assert summary.reason == "the camera pose is not finite"
+    nan_image = np.full((3, 3), np.nan)
+    summary, _, _ = run(lambda k: OFF if k < 2 else nan_image)
+    assert (summary.status, summary.steps) == (Status.DIVERGED, 2)
+    assert "|e| = nan" in summary.reason
