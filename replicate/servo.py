@@ -64,7 +64,7 @@ def _measured(law: ControlLaw, meas: Measurement, obs: Observation) -> _Measured
     s = fs.value(meas.p_s)
     e = fs.error(s)
     Lhat = law.Lhat(meas.p_s, true_ranges(law, obs), s)
-    cond_Lv = fs.cond_Lv(Lhat)
+    cond_Lv = fs.cond_Lv(Lhat) if np.isfinite(Lhat).all() else None
     return _Measured(
         s, e, float(np.linalg.norm(e)), Lhat, None if cond_Lv is None else float(cond_Lv)
     )
@@ -72,7 +72,7 @@ def _measured(law: ControlLaw, meas: Measurement, obs: Observation) -> _Measured
 
 def _rule(stop: Stop, m: _Measured, e0_norm: float) -> tuple[Status | None, str]:
     """replicate.stopping's rule on one run: (status, reason), status None to go on."""
-    cond = float(np.linalg.cond(m.Lhat))
+    cond = float(np.linalg.cond(m.Lhat)) if np.isfinite(m.Lhat).all() else np.inf
     code = stopping_rule(
         stop, m.e_norm, e0_norm,
         None if m.cond_Lv is None else (lambda rows, bound: rows & (m.cond_Lv > bound)),
