@@ -143,7 +143,8 @@ def test_robot_frames_and_feature_set(shipped_runs):
                           [m["dq_commanded"] for m in raw])  # fmt: skip
     assert {"camera_tx", "camera_qw", "target_tz", "desired_camera_qx"} <= set(tf.columns)
     assert len(loaded.frames["/image"]) == len(loaded.frames["/camera_calibration"])
-    assert (loaded.frames["/camera_calibration"]["fx"] == 722.91).all()
+    fx = loaded.frames["/camera_calibration"]["fx"]  # kannala_brandt's: fu / (1 + xi_m)
+    assert np.allclose(fx, 722.91 / (1 + 1.71))
 
 
 def test_a_log_cut_at_any_byte_loads_and_says_what_it_recovered(shipped_runs, tmp_path, capsys):
