@@ -17,6 +17,7 @@ import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,11 @@ def _init_worker(stop: Any, threads: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def _run_job(job: Job) -> RunSummary:
+def _run_job(job: Job) -> RunSummary | None:
+    """The job's run; None, running nothing, for a job taken from the queue after the stop
+    (the pool queues a few jobs ahead of its workers, where cancelling cannot reach them)."""
+    if _STOP.is_set():
+        return None
     return run(
         job.exp,
         job.features,
@@ -63,13 +68,17 @@ def run_jobs(
     workers: int,
     interrupted: Callable[[], str | None],
     progress: bool = False,
+    done: Callable[[Job], None] | None = None,
 ) -> Iterator[tuple[Job, RunSummary]]:
     """Each job's summary, in the jobs' order; one worker runs them in this process (with
     its progress bar). ``interrupted()`` is polled while waiting: once it gives a reason,
-    the running jobs end as interrupted and the ones not started are not run."""
+    the running jobs end as interrupted and the ones not started are not run. ``done(job)``
+    is called as each run ends, in the order they end (from another thread with workers)."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield job, run(job.exp, job.features, job.log, progress, interrupted)
+            if done is not None:
+                done(job)
             if interrupted():
                 return
         return
@@ -83,11 +92,19 @@ def run_jobs(
         initargs=(stop, max(1, (os.cpu_count() or 1) // count)),
     ) as pool:
         futures = [pool.submit(_run_job, job) for job in jobs]
+        if done is not None:
+            for job, future in zip(jobs, futures, strict=True):
+                future.add_done_callback(partial(_report_done, done, job))
         for job, future in zip(jobs, futures, strict=True):
             _wait(future, futures, stop, interrupted)
-            if future.cancelled():
+            if future.cancelled() or future.result() is None:
                 return
             yield job, future.result()
+
+
+def _report_done(done: Callable[[Job], None], job: Job, future: Future) -> None:
+    if not future.cancelled() and future.exception() is None and future.result() is not None:
+        done(job)
 
 
 def _wait(future: Future, futures: list[Future], stop: Any, interrupted: Callable) -> None:

@@ -2,19 +2,26 @@
 
     replicate analyze LOG... [--csv F] [--parquet F] [--json F]   one row of figures per run
     replicate plot LOG... [--out DIR] [--format png|svg|pdf]      the paper's figures
-    replicate report [EXPERIMENT...] [--out FILE.html] [--logs DIR | --log-dir DIR]
+    replicate report [EXPERIMENT...] [-o FILE.html] [--from-logs DIR | --log-dir DIR] [-w N]
 
 A log that is missing, not MCAP, or holding what replicate never writes, a chunk above
---max-chunk-mib, an unknown experiment, a missing, foreign, cut or interrupted log under
---logs, and an output path that must not or cannot be written (``outputs``, checked before
-any work) are one line on stderr and exit code 2 (``UsageError``).
+--max-chunk-mib, an unknown experiment, a foreign, cut or interrupted log under
+--from-logs (or none of the logs there), and an output path that must not or cannot be
+written (``outputs``, checked before any work) are one line on stderr and exit code 2
+(``UsageError``). SIGINT and SIGTERM stop ``report`` at once, writing no page: exit code
+130 or 143, one line on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
+import sys
+import time
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +35,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from replicate.analysis.load import Log
+    from replicate.experiments import Experiment
 
 # The commands import pandas, matplotlib and the runner when they run, not when
 # ``replicate`` starts: ``replicate run`` and ``list`` stay quick.
@@ -57,7 +65,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     check_files([(f"--{kind}", path) for kind, path in targets], args.logs)
     df = table(load_logs(args.logs, args.max_chunk_bytes))
     if not targets:
-        print(terminal(df))
+        print(terminal(df, args.wide))
     for kind, path in targets:
         _writing(path, lambda p, kind=kind: WRITERS[kind](df, p))
     return 0
@@ -93,21 +101,89 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_report(args: argparse.Namespace) -> int:
-    from replicate.analysis.report import existing_logs, log_paths, report_html, run_experiments
-    from replicate.experiments import available, load, resolve
+class Stopped(Exception):
+    """SIGINT or SIGTERM while ``report`` reads logs or draws its page."""
 
-    experiments = [resolve(n) for n in args.experiments] or [load(p) for p in available()]
-    folder = args.log_dir if args.logs is None else args.logs
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal = signal.Signals(signum)
+
+
+@contextmanager
+def _stopping() -> Iterator[None]:
+    """SIGINT and SIGTERM raise ``Stopped`` while entered."""
+
+    def stop(signum: int, _frame: object) -> None:
+        raise Stopped(signum)
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    """A line on stderr about the report's progress, unless --quiet."""
+    if not args.quiet:
+        print(text, file=sys.stderr, flush=True)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from replicate.analysis.report import log_paths
+    from replicate.cli import experiments_named
+    from replicate.experiments import available, load
+
+    experiments = experiments_named(args.experiments, None) or [load(p) for p in available()]
+    folder = args.log_dir if args.from_logs is None else args.from_logs
     logs = [path for exp in experiments for path in log_paths(exp, folder)]
     check_files([("--out", args.out)], logs)
-    if args.logs is not None:
-        sections = existing_logs(experiments, args.logs, args.max_chunk_bytes)
-    else:
+    if args.from_logs is None:
         _check_logs(logs)
-        sections = run_experiments(experiments, args.log_dir, args.max_chunk_bytes)
-    _writing(args.out, lambda p: p.write_text(report_html(sections), encoding="utf-8"))
+    try:
+        with _stopping():
+            return _report(args, experiments, folder, len(logs))
+    except Stopped as stopped:
+        ran = "" if args.from_logs else f" (the runs that ended are logged in {folder})"
+        print(f"replicate: {stopped.signal.name} received: report stopped, no page "
+              f"written{ran}", file=sys.stderr)  # fmt: skip
+        return 128 + stopped.signal.value
+
+
+def _report(
+    args: argparse.Namespace, experiments: Sequence[Experiment], folder: Path, expected: int
+) -> int:
+    """Run the experiments unless --from-logs, then read the logs and write the page."""
+    from replicate.analysis import report
+
+    if args.from_logs is None:
+        received = report.run_experiments(experiments, folder, args.workers, not args.quiet)
+        if received is not None:
+            raise Stopped(received)
+    missing = report.missing_logs(experiments, folder)
+    if len(missing) == expected:
+        raise UsageError(f"nothing to report: {report.missing_line(missing, expected, folder)}")
+    start = time.monotonic()
+    _say(args, "reading the logs, writing figures and the page ...")
+    sections = report.existing_logs(experiments, folder, args.max_chunk_bytes)
+    page = report.report_html(sections, missing)
+    _writing(args.out, partial(_write_atomically, text=page))
+    _say(args, f"figures and page done in {time.monotonic() - start:.1f} s")
+    if missing:
+        line = report.missing_line(missing, expected, folder)
+        print(f"replicate: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``text`` into ``path``, through a hidden file renamed over it: never half a page."""
+    hidden = path.with_name(f".{path.name}.partial")
+    try:
+        hidden.write_text(text, encoding="utf-8")
+        os.replace(hidden, path)
+    finally:
+        hidden.unlink(missing_ok=True)
 
 
 def _check_logs(paths: Sequence[Path]) -> None:
@@ -149,16 +225,38 @@ def _limit(p: argparse.ArgumentParser) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``analyze``, ``plot`` and ``report`` to the ``replicate`` command line."""
+    _analyze_parser(subparsers)
+    _plot_parser(subparsers)
+    _report_parser(subparsers)
+
+
+def _analyze_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "analyze", help="one row per log: outcome, time to 1 %%, pose error, straightness"
+        "analyze",
+        help="one row per log: outcome, time to 1 %%, pose error, straightness",
+        description="One row of figures per run log: outcome, steps, final |e|, final pose "
+        "error, largest velocities and cond(L_v) on the terminal (--wide: also the camera, "
+        "time to 1 %% of |e0|, path and image straightness, ...); every column in the "
+        "--csv, --parquet or --json file.",
     )
     p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="MCAP logs of runs")
     for kind in WRITERS:
         p.add_argument(f"--{kind}", type=Path, metavar="FILE", help=f"write the table as {kind}")
+    p.add_argument(
+        "--wide", action="store_true", help="every column on the terminal, not the main ones"
+    )
     _limit(p)
     p.set_defaults(func=cmd_analyze)
 
-    p = subparsers.add_parser("plot", help="the paper's figures of each log, runs side by side")
+
+def _plot_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plot",
+        help="the paper's figures of each log, runs side by side",
+        description="The paper's figures of each run log (image trajectories, errors, "
+        "velocities, the 3D trajectory, cond(L_v)), and the runs of one experiment side by "
+        "side, one file each in --out.",
+    )
     p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="MCAP logs of runs")
     p.add_argument(
         "--out", type=Path, default=Path("out/figures"), help="folder (default out/figures)"
@@ -167,25 +265,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _limit(p)
     p.set_defaults(func=cmd_plot)
 
+
+def _report_parser(subparsers: argparse._SubParsersAction) -> None:
+    from replicate.cli import workers
+
     p = subparsers.add_parser(
-        "report", help="run the experiments and write the HTML replication report"
+        "report",
+        help="run the experiments and write the HTML replication report",
+        description="Runs the experiments (every shipped one by default: A1-A7 with both "
+        "feature sets where the paper compares them, B1-B5 on the robot) into --log-dir on "
+        "local worker processes, then writes one self-contained HTML page: per experiment "
+        "what the paper reports, what the runs measured, each claim checked (PASS/FAIL) and "
+        "the figures. --from-logs reports the logs of a folder instead, running nothing.",
     )
     p.add_argument(
-        "experiments", nargs="*", metavar="EXPERIMENT", help="A1..A7, 1..5 or B1..B5 (all)"
-    )
+        "experiments", nargs="*", metavar="EXPERIMENT",
+        help="A1..A7, 1..5 or B1..B5, .toml files, or all (the default)",
+    )  # fmt: skip
     p.add_argument(
-        "--out", type=Path, default=Path("out/report.html"), help="default out/report.html"
-    )
+        "-o", "--out", type=Path, default=Path("out/report.html"),
+        help="the HTML file (default out/report.html)",
+    )  # fmt: skip
     source = p.add_mutually_exclusive_group()
     source.add_argument(
-        "--logs", type=Path, metavar="DIR", help="build from the logs in DIR, running nothing"
-    )
+        "--from-logs", "--logs", dest="from_logs", type=Path, metavar="DIR",
+        help="report the logs in DIR, running nothing; the logs it lacks are named on "
+        "stderr and on the page (--logs: the old name)",
+    )  # fmt: skip
     source.add_argument(
-        "--log-dir",
-        type=Path,
-        default=Path("logs"),
-        metavar="DIR",
+        "--log-dir", type=Path, default=Path("logs"), metavar="DIR",
         help="where the runs write their logs (default logs)",
-    )
+    )  # fmt: skip
+    p.add_argument(
+        "-w", "--workers", type=workers, default=os.cpu_count() or 1,
+        help="runs at once, on local worker processes (default one per CPU); logs are "
+        "identical to a sequential run's",
+    )  # fmt: skip
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or phase lines")
     _limit(p)
     p.set_defaults(func=cmd_report)

@@ -14,6 +14,8 @@ frame and ``m_ik`` the pixel of point i:
 
 from __future__ import annotations
 
+import shutil
+import textwrap
 from collections.abc import Iterable
 from typing import Any
 
@@ -44,6 +46,32 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "path_ratio": ("path/straight", "{:.4f}"),
     "image_deviation_px": ("img dev (px)", "{:.2f}"),
 }
+# the rest of ``analyze``'s row, shown by ``analyze --wide``
+WIDE: dict[str, tuple[str, str]] = COLUMNS | {
+    "duration_s": ("duration (s)", "{:.2f}"),
+    "path_length_m": ("path (m)", "{:.4f}"),
+    "image_deviation_rel": ("img dev (rel)", "{:.3f}"),
+    "truncated": ("truncated", "{}"),
+    "messages": ("messages", "{}"),
+    "log": ("log", "{}"),
+}
+# ``analyze``'s default on the terminal: column -> short header, under COMPACT_NOTE
+COMPACT: dict[str, str] = {
+    "experiment": "exp",
+    "features": "set",
+    "outcome": "outcome",
+    "steps": "steps",
+    "final_e": "|e| end",
+    "final_translation_mm": "err mm",
+    "final_rotation_deg": "err deg",
+    "max_v_m_s": "max |v|",
+    "max_w_rad_s": "max |w|",
+    "max_cond_Lv": "cond",
+}
+COMPACT_NOTE = (
+    "|e| end: the final error; err: the final pose error; |v| in m/s, |w| in rad/s; "
+    "cond: the largest cond(L_v); --wide: every column"
+)
 
 
 def time_to_fraction(t: Array, e_norm: Array, fraction: float = FRACTION) -> float:
@@ -150,16 +178,24 @@ def table(logs: Iterable[Log]) -> pd.DataFrame:
     return pd.DataFrame([analyze(log) for log in logs])
 
 
-def formatted(df: pd.DataFrame) -> pd.DataFrame:
-    """The main columns of ``table`` as strings under headers with units ('-': none)."""
+def formatted(df: pd.DataFrame, columns: dict[str, tuple[str, str]] = COLUMNS) -> pd.DataFrame:
+    """``columns`` of ``table`` (the main ones by default) as strings under their headers
+    ('-': none)."""
     return pd.DataFrame(
         {
             header: [fmt.format(v) if pd.notna(v) else "-" for v in df[name]]
-            for name, (header, fmt) in COLUMNS.items()
+            for name, (header, fmt) in columns.items()
         }
     )
 
 
-def terminal(df: pd.DataFrame) -> str:
-    """``formatted`` as text for the terminal."""
-    return formatted(df).to_string(index=False)
+def terminal(df: pd.DataFrame, wide: bool = False, width: int | None = None) -> str:
+    """``table`` as text ``width`` characters wide (the terminal's by default): the
+    ``COMPACT`` columns with a note on their units, or every column (``WIDE``); a table
+    wider than that continues below, its columns in blocks."""
+    width = width or shutil.get_terminal_size().columns
+    if wide:
+        return formatted(df, WIDE).to_string(index=False, line_width=width)
+    compact = {name: (header, COLUMNS[name][1]) for name, header in COMPACT.items()}
+    text = formatted(df, compact).to_string(index=False, line_width=width)
+    return f"{text}\n{textwrap.fill(COMPACT_NOTE, width)}"

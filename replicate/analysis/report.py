@@ -11,6 +11,9 @@ import base64
 import html
 import io
 import json
+import signal
+import sys
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +28,11 @@ from replicate.analysis.claims import Claim, check
 from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
 from replicate.analysis.scan import MAX_CHUNK_BYTES
+from replicate.cli import Interrupts
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
-from replicate.runner import run
+from replicate.parallel import Job, run_jobs
+from replicate.platforms import PLATFORMS
 from replicate.status import Status
 
 STYLE = """
@@ -38,6 +43,7 @@ th { background: #eee; }
 td.pass { background: #d9f2d9; } td.fail { background: #f7d4d4; } td.none { background: #eee; }
 .paper { background: #f6f6ff; border-left: 4px solid #88a; padding: 0.5em 1em; }
 img { max-width: 100%; }
+.missing { background: #fff3cd; border-left: 4px solid #c90; padding: 0.5em 1em; }
 """
 VERDICT = {True: ("pass", "PASS"), False: ("fail", "FAIL"), None: ("none", "not checked")}
 
@@ -101,23 +107,30 @@ def _filing_problem(log: Log, exp: Experiment, features: str) -> str | None:
     return None
 
 
+def missing_logs(experiments: Sequence[Experiment], folder: Path) -> list[Path]:
+    """The logs of ``experiments`` that ``folder`` lacks."""
+    return [path for exp in experiments for path in log_paths(exp, folder) if not path.is_file()]
+
+
 def existing_logs(
     experiments: Sequence[Experiment], folder: Path, max_chunk_bytes: int = MAX_CHUNK_BYTES
 ) -> list[Section]:
-    """The sections from logs already in ``folder``; a missing log, or one that is not a
-    complete run of the experiment it is filed under (``_filing_problem``), is a usage
-    error: the report never presents a cut or interrupted run as a result."""
+    """The sections from the logs found in ``folder`` (an experiment's section holds the
+    runs found; one without any has none; ``missing_logs`` names the others). A log that
+    is there but not a complete run of the experiment it is filed under
+    (``_filing_problem``) is a usage error: the report never presents a cut or
+    interrupted run as a result."""
     sections = []
     for exp in experiments:
-        paths = log_paths(exp, folder)
-        for path in paths:
-            if not path.is_file():
-                raise UsageError(
-                    f"no log {path} for {exp.name}; run `replicate report {exp.name}` "
-                    "without --logs, or `replicate run` it into that folder"
-                )
-        logs = load_logs(paths, max_chunk_bytes)
-        for log, features in zip(logs, exp.features, strict=True):
+        found = [
+            (path, features)
+            for path, features in zip(log_paths(exp, folder), exp.features, strict=True)
+            if path.is_file()
+        ]
+        if not found:
+            continue
+        logs = load_logs([path for path, _ in found], max_chunk_bytes)
+        for log, (_, features) in zip(logs, found, strict=True):
             problem = _filing_problem(log, exp, features)
             if problem is not None:
                 raise UsageError(
@@ -128,18 +141,55 @@ def existing_logs(
     return sections
 
 
+def missing_line(missing: Sequence[Path], expected: int, folder: Path) -> str:
+    """One line naming the logs ``--from-logs`` did not find, and how to make them."""
+    names = sorted({path.stem.rsplit("-", 1)[0] for path in missing})
+    return (
+        f"{len(missing)} of {expected} logs missing from {folder}, not reported: "
+        f"{', '.join(path.name for path in missing)}; `replicate report {' '.join(names)} "
+        f"--log-dir {folder}` runs them"
+    )
+
+
+def report_jobs(experiments: Sequence[Experiment], folder: Path) -> list[Job]:
+    """Every feature set of every experiment as a job logging into ``folder``, the robot
+    runs (10 to 20 s each, rendering) first so that the short simulations fill the
+    workers' time at the end."""
+    jobs = [
+        Job(exp, features, path)
+        for exp in experiments
+        for features, path in zip(exp.features, log_paths(exp, folder), strict=True)
+    ]
+    return sorted(jobs, key=lambda job: not PLATFORMS[job.exp.platform].renders)
+
+
 def run_experiments(
-    experiments: Sequence[Experiment], folder: Path, max_chunk_bytes: int = MAX_CHUNK_BYTES
-) -> list[Section]:
-    """Run every feature set of every experiment into ``folder``, a progress bar over runs."""
-    runs = [(exp, path) for exp in experiments for path in log_paths(exp, folder)]
-    with tqdm(total=len(runs), desc="report", unit="run", disable=None) as bar:
-        for exp, path in runs:
-            features = path.stem.rsplit("-", 1)[1]
-            bar.set_postfix_str(f"{exp.name} s_{features}")
-            run(exp, features, path, progress=False)
+    experiments: Sequence[Experiment], folder: Path, workers: int, progress: bool
+) -> signal.Signals | None:
+    """Run every feature set of every experiment into ``folder`` on ``workers`` processes
+    (``replicate.parallel``: logs identical to a sequential run's), with a progress bar
+    over the runs done (no time estimate: a robot run takes ten simulations' time). On
+    SIGINT or SIGTERM the running jobs end as interrupted, the others are not run, and
+    the signal is returned; None when every run ended."""
+    jobs = report_jobs(experiments, folder)
+    start = time.monotonic()
+    with (
+        tqdm(total=len(jobs), desc="runs", unit="run", disable=None if progress else True,
+             bar_format="{desc}: {n}/{total} |{bar}| {elapsed}{postfix}") as bar,
+        Interrupts() as interrupts,
+    ):  # fmt: skip
+
+        def done(job: Job) -> None:
+            bar.set_postfix_str(f"{job.exp.name} s_{job.features} done", refresh=False)
             bar.update(1)
-    return existing_logs(experiments, folder, max_chunk_bytes)
+
+        for _ in run_jobs(jobs, workers, interrupts, done=done):
+            pass
+    if interrupts.received is None and progress:
+        count = min(workers, len(jobs))
+        print(f"ran {len(jobs)} runs in {time.monotonic() - start:.1f} s on {count} "
+              f"worker{'s' * (count > 1)}", file=sys.stderr)  # fmt: skip
+    return interrupts.received
 
 
 def _png(section: Section) -> str:
@@ -186,8 +236,19 @@ reports: {html.escape(p.reports)}</div>
 </section>"""
 
 
-def report_html(sections: Sequence[Section]) -> str:
-    """The whole report as one HTML document."""
+def _missing_html(missing: Sequence[Path]) -> str:
+    if not missing:
+        return ""
+    names = ", ".join(html.escape(path.name) for path in missing)
+    return (
+        f'<p class="missing"><b>Partial report</b>: {len(missing)} logs were not found, and '
+        f"neither their runs nor their claims are in it: {names}.</p>"
+    )
+
+
+def report_html(sections: Sequence[Section], missing: Sequence[Path] = ()) -> str:
+    """The whole report as one HTML document; ``missing``: the logs it lacks, named at
+    its top as a partial report."""
     everything = [(s.exp.name, f, c) for s in sections for f, c in s.claims]
     checked = [c for _, _, c in everything if c.passed is not None]
     passed = sum(bool(c.passed) for c in checked)
@@ -203,6 +264,7 @@ def report_html(sections: Sequence[Section]) -> str:
 Servoing From Three Points</i>, IEEE T-RO 27(2), 2011; fomena-vs-replicator
 {html.escape(__version__)}. {len(all_rows)} runs; {passed} of {len(checked)} checked claims
 pass.</p>
+{_missing_html(missing)}
 <p>{toc}</p>
 <h2>All runs</h2>
 {_rows_html(all_rows)}
