@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import llvmlite.binding as llvm
 import numpy as np
 from numba import njit
 
@@ -30,6 +31,11 @@ from replicate.features.perspective import ImagePoint
 from replicate.features.spherical import Distance, OrientationXi
 from replicate.geometry import Array
 
+llvm.set_option("", "-vectorize-memory-check-threshold=4096")
+"""LLVM vectorises a loop over the runs (numba's arrays may alias, so it checks at run time
+that they do not) within 128 such checks by default; ``sp_solve``, its 44 output columns
+against 32 input ones, needs about 1,400. The lanes compute each run's IEEE operations in
+the same order as the scalar loop: the same bits."""
 KERNEL = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
 SMALL = 1e-3  # the angle below which geometry and L_w take their series
 
@@ -221,35 +227,41 @@ def _inverse3(
 
 
 @njit(**KERNEL)
-def _distance_row(
-    p_s: Array, Rh: Array, W: Array, r: int, row: int, a: int, b: int, L: Array
+def _store_row(
+    out: Array, r: int, row: int, a: float, b: float, c: float, d: float, e: float, f: float
 ) -> None:
-    """Row ``row`` of L_ssp: Distance(a, b).interaction, [L_v, 0 0 0]."""
+    """Row ``row`` of run r's L in ``out`` (entry (row, col) in column row + 6 col): a b c d
+    e f."""
+    out[r, row], out[r, row + 6], out[r, row + 12] = a, b, c
+    out[r, row + 18], out[r, row + 24], out[r, row + 30] = d, e, f
+
+
+@njit(**KERNEL)
+def _distance_row(
+    p_s: Array, Rh: Array, W: Array, r: int, row: int, a: int, b: int, out: Array
+) -> tuple[float, float, float]:
+    """Row ``row`` of L_ssp: Distance(a, b).interaction, [L_v, 0 0 0], into ``out``'s L; its
+    L_v part."""
     pa0, pa1, pa2 = p_s[r, a, 0], p_s[r, a, 1], p_s[r, a, 2]
     pb0, pb1, pb2 = p_s[r, b, 0], p_s[r, b, 1], p_s[r, b, 2]
     c = pa0 * pb0 + pa1 * pb1 + pa2 * pb2
     d, Ra, Rb = W[row, r], Rh[r, a], Rh[r, b]
     fa = (1 / Rb - c / Ra) / d
     fb = (1 / Ra - c / Rb) / d
-    L[r, row, 0] = pa0 * fa + pb0 * fb
-    L[r, row, 1] = pa1 * fa + pb1 * fb
-    L[r, row, 2] = pa2 * fa + pb2 * fb
-    L[r, row, 3], L[r, row, 4], L[r, row, 5] = 0.0, 0.0, 0.0
+    x, y, z = pa0 * fa + pb0 * fb, pa1 * fa + pb1 * fb, pa2 * fa + pb2 * fb
+    _store_row(out, r, row, x, y, z, 0.0, 0.0, 0.0)
+    return x, y, z
 
 
-@njit(**KERNEL)
-def _store_row(
-    L: Array, r: int, row: int, a: float, b: float, c: float, d: float, e: float, f: float
-) -> None:
-    """Row ``row`` of run r's L: a b c d e f."""
-    L[r, row, 0], L[r, row, 1], L[r, row, 2] = a, b, c
-    L[r, row, 3], L[r, row, 4], L[r, row, 5] = d, e, f
+SOLVE_COLUMNS = 44
+"""The columns of sp_solve's output (runs, columns): 0-35 Lhat, column-major; 36-41 v; 42
+the bound of cond(Lhat); 43 that of cond(L_v)."""
 
 
 @njit(**KERNEL)
 def sp_solve(
     p_s: Array, Rh: Array, W: Array, e: Array, tan_half: Array, i: int, j: int, gain: float,
-    L: Array, v: Array, bound: Array, bound_Lv: Array,
+    out: Array,
 ) -> None:  # fmt: skip
     """s_sp, last part, from numpy's tan(theta/2): Lhat = L_ssp(p_s, Rh) (eq. 18), v = -gain
     Lhat^-1 e and the bound of cond(Lhat) (linalg.block_solve), the bound of cond(L_v)
@@ -258,9 +270,9 @@ def sp_solve(
     benchmark: 157 us a step of 2000 runs, against numpy's Lhat (499 us), block_solve (240
     us) and cond3_bound (82 us); about 40 divisions a run bound it."""
     for r in range(p_s.shape[0]):
-        _distance_row(p_s, Rh, W, r, 0, 0, 1, L)
-        _distance_row(p_s, Rh, W, r, 1, 0, 2, L)
-        _distance_row(p_s, Rh, W, r, 2, 1, 2, L)
+        A00, A01, A02 = _distance_row(p_s, Rh, W, r, 0, 0, 1, out)
+        A10, A11, A12 = _distance_row(p_s, Rh, W, r, 1, 0, 2, out)
+        A20, A21, A22 = _distance_row(p_s, Rh, W, r, 2, 1, 2, out)
         # L_w(xi)
         xa, xb, xc = W[19, r], W[20, r], W[21, r]
         theta = np.sqrt(xa * xa + xb * xb + xc * xc)
@@ -299,13 +311,10 @@ def sp_solve(
         C20 = -(D20 * M00 + D21 * M10 + D22 * M20)
         C21 = -(D20 * M01 + D21 * M11 + D22 * M21)
         C22 = -(D20 * M02 + D21 * M12 + D22 * M22)
-        _store_row(L, r, 3, C00, C01, C02, D00, D01, D02)
-        _store_row(L, r, 4, C10, C11, C12, D10, D11, D12)
-        _store_row(L, r, 5, C20, C21, C22, D20, D21, D22)
+        _store_row(out, r, 3, C00, C01, C02, D00, D01, D02)
+        _store_row(out, r, 4, C10, C11, C12, D10, D11, D12)
+        _store_row(out, r, 5, C20, C21, C22, D20, D21, D22)
         # linalg.block_solve
-        A00, A01, A02 = L[r, 0, 0], L[r, 0, 1], L[r, 0, 2]
-        A10, A11, A12 = L[r, 1, 0], L[r, 1, 1], L[r, 1, 2]
-        A20, A21, A22 = L[r, 2, 0], L[r, 2, 1], L[r, 2, 2]
         adj_A, det_A = _inverse3(A00, A01, A02, A10, A11, A12, A20, A21, A22)
         adj_D, det_D = _inverse3(D00, D01, D02, D10, D11, D12, D20, D21, D22)
         e0, e1, e2 = e[r, 0], e[r, 1], e[r, 2]
@@ -319,8 +328,8 @@ def sp_solve(
         x4 = (adj_D[3] * r0 + adj_D[4] * r1 + adj_D[5] * r2) / det_D
         x5 = (adj_D[6] * r0 + adj_D[7] * r1 + adj_D[8] * r2) / det_D
         minus_gain = -gain
-        v[r, 0], v[r, 1], v[r, 2] = minus_gain * x0, minus_gain * x1, minus_gain * x2
-        v[r, 3], v[r, 4], v[r, 5] = minus_gain * x3, minus_gain * x4, minus_gain * x5
+        out[r, 36], out[r, 37], out[r, 38] = minus_gain * x0, minus_gain * x1, minus_gain * x2
+        out[r, 39], out[r, 40], out[r, 41] = minus_gain * x3, minus_gain * x4, minus_gain * x5
         A2 = A00 * A00 + A01 * A01 + A02 * A02 + A10 * A10 + A11 * A11 + A12 * A12
         A2 = A2 + A20 * A20 + A21 * A21 + A22 * A22
         C2 = C00 * C00 + C01 * C01 + C02 * C02 + C10 * C10 + C11 * C11 + C12 * C12
@@ -329,11 +338,11 @@ def sp_solve(
         D2 = D2 + D20 * D20 + D21 * D21 + D22 * D22
         a = A2 / (2 * np.abs(det_A))
         d = D2 / (2 * np.abs(det_D))
-        bound[r] = np.sqrt(A2 + C2 + D2) * (a + d + d * np.sqrt(C2) * a)
-        adj2 = 0.0
-        for k in range(9):
-            adj2 = adj2 + adj_A[k] * adj_A[k]
-        bound_Lv[r] = np.sqrt(A2 * adj2) / np.abs(det_A)
+        out[r, 42] = np.sqrt(A2 + C2 + D2) * (a + d + d * np.sqrt(C2) * a)
+        adj2 = 0.0 + adj_A[0] * adj_A[0] + adj_A[1] * adj_A[1] + adj_A[2] * adj_A[2]
+        adj2 = adj2 + adj_A[3] * adj_A[3] + adj_A[4] * adj_A[4] + adj_A[5] * adj_A[5]
+        adj2 = adj2 + adj_A[6] * adj_A[6] + adj_A[7] * adj_A[7] + adj_A[8] * adj_A[8]
+        out[r, 43] = np.sqrt(A2 * adj2) / np.abs(det_A)
 
 
 @njit(**KERNEL)
@@ -452,8 +461,9 @@ class CompiledStep:
         """|e|, Lhat, v, the bound of cond(Lhat) and (s_sp) that of cond(L_v)."""
         law, m = self.law, len(p_s)
         Rh, s_star = np.asfortranarray(law.depths.ranges(p_s, true_ranges)), self.s_star
-        e_norm, L, v = np.empty(m), runs_inner_empty(m, 6, 6), runs_inner_empty(m, 6)
+        e_norm = np.empty(m)
         if self.pair is None:
+            L, v = runs_inner_empty(m, 6, 6), runs_inner_empty(m, 6)
             frobenius, det = np.empty(m), np.empty(m)
             pp_solve(p_s, Rh, s_star, law.gain, e_norm, L, v, frobenius, det)
             return e_norm, L, v, frobenius**6 / np.abs(det), None
@@ -461,9 +471,10 @@ class CompiledStep:
         W, e, half = np.empty((SP_ROWS, m)), runs_inner_empty(m, 6), np.empty(m)
         sp_frame(p_s, i, j, self.B, W)
         sp_error(W, 2 * np.arctan2(W[17], W[18]), s_star, e_norm, e, half)
-        bound, bound_Lv = np.empty(m), np.empty(m)
-        sp_solve(p_s, Rh, W, e, np.tan(half), i, j, law.gain, L, v, bound, bound_Lv)
-        return e_norm, L, v, bound, bound_Lv
+        out = runs_inner_empty(m, SOLVE_COLUMNS)
+        sp_solve(p_s, Rh, W, e, np.tan(half), i, j, law.gain, out)
+        L = out[:, :36].reshape((m, 6, 6), order="F")
+        return e_norm, L, out[:, 36:42], out[:, 42], out[:, 43]
 
     def move(self, oMc: Array, v: Array) -> Array:
         """compose(oMc, exp_twist(v, dt))."""
