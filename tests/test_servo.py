@@ -201,7 +201,7 @@ def test_the_controller_sees_the_truth_only_where_its_depth_model_uses_it():
 
 def test_a_pose_or_image_that_becomes_non_finite_ends_the_run_as_diverged():
     broken = StubPlatform(cdMc=np.full((4, 4), np.nan))
-    summary, rec, _ = run(lambda k: OFF, platform=broken)
+    summary, _, _ = run(lambda k: OFF, platform=broken)
     assert (summary.status, summary.steps) == (Status.DIVERGED, 0)
     assert summary.reason == "the camera pose is not finite"
     nan_image = np.full((3, 3), np.nan)
