@@ -163,7 +163,8 @@ def main() -> None:
         cdMc = pose(t, tu)
         for name, reference in steps.items():
             for f in SETS:
-                batched(f, cdMc[:2], reference)  # numba loads (or compiles) its kernels
+                for few in (1, 2):  # numba loads (or compiles) its kernels, both layouts
+                    batched(f, cdMc[:few], reference)
                 measures[f"{label}|{name}|{f}"] = partial(batched, f, cdMc, reference)
     with tempfile.TemporaryDirectory() as tmp:
         binary, why = build_visp(Path(tmp) / "build")

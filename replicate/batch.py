@@ -17,7 +17,8 @@ The arithmetic of a step between the sensor and the stopping rule (the points in
 frames, the features, Lhat, the velocity, the integration) is a ``Step``: ``NumpyStep``, the
 reference, or, where numba is installed, ``replicate.batch_kernels.CompiledStep`` for the
 paper's two sets with the current matrix, the same operations in the same order compiled
-(the same bits; about 3.5 times the steps per second).
+(the same bits; about 6 times the steps per second for s_sp, 5 for s_pp), with the exact
+sensor's compiled batch path (``ExactSensor.project(..., compiled=True)``).
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ in either; numba contracts no multiply-add (its default, not fastmath). The tran
 functions (atan2, tan, sin, cos) stay numpy's: its SIMD ones differ from the C library's,
 which numba calls, in the last bit (here atan2 for 8 % of arguments, tan for 1 %), so the
 kernels stop where one is needed and the step goes on with numpy's result, hence several
-kernels per step.
+kernels per step. LLVM vectorises most loops over the runs (four runs to an AVX2 register,
+see the alias checks below): each lane does one run's operations, in their order.
 
 Benchmarks (processor time, Intel Xeon, one core of a shared 2-core machine): each kernel's
 line times it on the first step of the 2000 runs of ``benchmarks/free_camera.py`` (A1, poses
@@ -49,17 +50,17 @@ def runs_inner_empty(*shape: int) -> Array:
 def sense(oMc: Array, oP: Array, P_c: Array, ranges: Array) -> None:
     """P_c = transform_points(inverse(oMc), oP) and ranges = norm(P_c).
 
-    benchmark: 24 us a step of 2000 runs; numpy's 118 us."""
-    for r in range(oMc.shape[0]):
-        R00, R01, R02 = oMc[r, 0, 0], oMc[r, 0, 1], oMc[r, 0, 2]
-        R10, R11, R12 = oMc[r, 1, 0], oMc[r, 1, 1], oMc[r, 1, 2]
-        R20, R21, R22 = oMc[r, 2, 0], oMc[r, 2, 1], oMc[r, 2, 2]
-        t0, t1, t2 = oMc[r, 0, 3], oMc[r, 1, 3], oMc[r, 2, 3]
-        c0 = -(R00 * t0 + R10 * t1 + R20 * t2)  # -R^T t
-        c1 = -(R01 * t0 + R11 * t1 + R21 * t2)
-        c2 = -(R02 * t0 + R12 * t1 + R22 * t2)
-        for p in range(oP.shape[0]):
-            a, b, c = oP[p, 0], oP[p, 1], oP[p, 2]
+    benchmark: 9-14 us a step of 2000 runs (24 us with the points innermost); numpy's 115 us."""
+    for p in range(oP.shape[0]):  # the runs innermost: LLVM vectorises their loop
+        a, b, c = oP[p, 0], oP[p, 1], oP[p, 2]
+        for r in range(oMc.shape[0]):
+            R00, R01, R02 = oMc[r, 0, 0], oMc[r, 0, 1], oMc[r, 0, 2]
+            R10, R11, R12 = oMc[r, 1, 0], oMc[r, 1, 1], oMc[r, 1, 2]
+            R20, R21, R22 = oMc[r, 2, 0], oMc[r, 2, 1], oMc[r, 2, 2]
+            t0, t1, t2 = oMc[r, 0, 3], oMc[r, 1, 3], oMc[r, 2, 3]
+            c0 = -(R00 * t0 + R10 * t1 + R20 * t2)  # -R^T t
+            c1 = -(R01 * t0 + R11 * t1 + R21 * t2)
+            c2 = -(R02 * t0 + R12 * t1 + R22 * t2)
             X = R00 * a + R10 * b + R20 * c + c0
             Y = R01 * a + R11 * b + R21 * c + c1
             Z = R02 * a + R12 * b + R22 * c + c2
@@ -71,8 +72,8 @@ def sense(oMc: Array, oP: Array, P_c: Array, ranges: Array) -> None:
 def twist_angle(v: Array, dt: float, T: Array) -> None:
     """exp_twist, first part: T (9, runs) = rho (v dt), phi (w dt), theta^2, theta, theta/2.
 
-    benchmark (``CompiledStep.move``: this, numpy's sin and cos, ``twist_compose``): 59 us a
-    step of 2000 runs; numpy's compose(oMc, exp_twist(v, dt)) 300 us."""
+    benchmark (``CompiledStep.move``: this, numpy's sin and cos, ``twist_compose``): 39 us a
+    step of 2000 runs; numpy's compose(oMc, exp_twist(v, dt)) 267 us. This kernel alone 6 us."""
     for r in range(v.shape[0]):
         for k in range(6):
             T[k, r] = v[r, k] * dt
@@ -87,7 +88,8 @@ def twist_compose(oMc: Array, T: Array, sin_half: Array, cos_half: Array, out: A
     """out = compose(oMc, exp_twist(v, dt)), from ``twist_angle``'s T and numpy's sin and
     cos of theta/2.
 
-    benchmark: with ``twist_angle``'s (``CompiledStep.move``): 59 us against 300 us."""
+    benchmark: with ``twist_angle``'s (``CompiledStep.move``): 39 us against 267 us. This
+    kernel alone 16 us (vectorised)."""
     for r in range(oMc.shape[0]):
         rx, ry, rz, px, py, pz = T[0, r], T[1, r], T[2, r], T[3, r], T[4, r], T[5, r]
         theta2, theta, s, w = T[6, r], T[7, r], sin_half[r], cos_half[r]
@@ -139,8 +141,8 @@ def sp_frame(p_s: Array, i: int, j: int, B: Array, W: Array) -> None:
     theta_u's quaternion (q_v, w) of cR_pis B (B = c*R_pis^T), up to its atan2.
 
     benchmark (``CompiledStep.control`` of s_sp: this, ``sp_error``, ``sp_solve``, numpy's
-    atan2 and tan): 248 us a step of 2000 runs; numpy's value, error, Lhat, solve and
-    bounds 1256 us. This kernel alone 40 us."""
+    atan2 and tan): 123 us a step of 2000 runs; numpy's value, error, Lhat, solve and
+    bounds 1087 us. This kernel alone 21 us (vectorised; 40 us not)."""
     for r in range(p_s.shape[0]):
         W[0, r], W[1, r] = _distance(p_s, r, 0, 1), _distance(p_s, r, 0, 2)
         W[2, r] = _distance(p_s, r, 1, 2)
@@ -191,7 +193,8 @@ def sp_error(W: Array, angle: Array, s_star: Array, e_norm: Array, e: Array, hal
     """s_sp, second part: xi = theta_u from its angle 2 atan2(|q_v|, w) (into W), e = s - s*,
     |e|, and theta/2 of L_w(xi), up to its tan.
 
-    benchmark: 12 us a step of 2000 runs (all of s_sp's control: see ``sp_frame``)."""
+    benchmark: 12 us a step of 2000 runs (all of s_sp's control: see ``sp_frame``); numpy's
+    atan2 4 us and tan 3 us beside it."""
     for r in range(W.shape[1]):
         norm_v, w, theta = W[17, r], W[18, r], angle[r]
         if theta <= SMALL:
@@ -267,8 +270,8 @@ def sp_solve(
     Lhat^-1 e and the bound of cond(Lhat) (linalg.block_solve), the bound of cond(L_v)
     (linalg.cond3_bound).
 
-    benchmark: 157 us a step of 2000 runs, against numpy's Lhat (499 us), block_solve (240
-    us) and cond3_bound (82 us); about 40 divisions a run bound it."""
+    benchmark: 62 us a step of 2000 runs, vectorised (149 us not), against numpy's Lhat (499
+    us), block_solve (240 us) and cond3_bound (82 us); its 40 divisions a run bound it."""
     for r in range(p_s.shape[0]):
         A00, A01, A02 = _distance_row(p_s, Rh, W, r, 0, 0, 1, out)
         A10, A11, A12 = _distance_row(p_s, Rh, W, r, 1, 0, 2, out)
@@ -354,8 +357,8 @@ def pp_solve(
     linalg.gauss_solve's elimination, and its |Lhat|_F and det Lhat (its bound of cond(Lhat),
     |Lhat|_F^6 / |det Lhat|, is numpy's power).
 
-    benchmark (``CompiledStep.control`` of s_pp): 289 us a step of 2000 runs; numpy's
-    value, error, Lhat, gauss_solve and bound 1897 us."""
+    benchmark (``CompiledStep.control`` of s_pp): 268 us a step of 2000 runs; numpy's
+    value, error, Lhat, gauss_solve and bound 1699 us (not vectorised: the pivoting)."""
     n = 6
     M = np.empty((n, n + 1))  # [Lhat e] of one run
     for r in range(p_s.shape[0]):
@@ -419,8 +422,10 @@ class CompiledStep:
     a law they compute (``of``).
 
     benchmark (``python benchmarks/free_camera.py``, 2000 runs up to 60 deg and 0.5 m, steps
-    per processor second, two runs): s_sp 3.72-3.74 M against the numpy step's 1.05-1.09 M,
-    s_pp 3.34-3.37 M against 0.88-0.90 M; ViSP's three-point loop 129,000-133,000."""
+    per processor second, two runs, the compiled sensing with it): s_sp 6.15-6.22 M against
+    the numpy step's 1.04-1.07 M, s_pp 4.54-4.60 M against 0.91-0.93 M; ViSP's three-point
+    loop 133,800-134,000 (45.9-46.5 and 33.9-34.4 times it); the scalar kernels before,
+    in two runs beside them: s_sp 3.78-3.83 M, s_pp 3.40-3.61 M."""
 
     law: ControlLaw
     oP: Array

@@ -134,8 +134,8 @@ def _project_lift(
     -0.5, width - 0.5, -0.5, height - 0.5) and ``lift`` in their order; ``intrinsics`` fu,
     fv, u0, v0, xi_m and 1 - xi_m^2.
 
-    benchmark: 26 us a step of 2000 runs of three points (A1); ExactSensor.project's numpy
-    path 150 us."""
+    benchmark: 30 us a step of 2000 runs of three points (A1, vectorised over the runs);
+    ExactSensor.project's numpy path 85 us."""
     fu, fv, u0, v0 = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
     xi_m, one_minus_xi2 = intrinsics[4], intrinsics[5]
     for p in range(P_c.shape[1]):
