@@ -422,10 +422,11 @@ class CompiledStep:
     a law they compute (``of``).
 
     benchmark (``python benchmarks/free_camera.py``, 2000 runs up to 60 deg and 0.5 m, steps
-    per processor second, two runs, the compiled sensing with it): s_sp 6.15-6.22 M against
-    the numpy step's 1.04-1.07 M, s_pp 4.54-4.60 M against 0.91-0.93 M; ViSP's three-point
-    loop 133,800-134,000 (45.9-46.5 and 33.9-34.4 times it); the scalar kernels before,
-    in two runs beside them: s_sp 3.78-3.83 M, s_pp 3.40-3.61 M."""
+    per processor second, three runs, the compiled sensing with it): s_sp 5.63-6.22 M against
+    the numpy step's 1.04-1.08 M, s_pp 4.33-4.60 M against 0.89-0.93 M; ViSP's three-point
+    loop 128,700-134,000 (43.8-46.5 and 33.7-34.4 times it); the scalar kernels before, in
+    three runs beside them: s_sp 3.78-3.93 M, s_pp 3.40-3.76 M (29.2-29.9 and 26.9-28.0 times
+    ViSP)."""
 
     law: ControlLaw
     oP: Array
