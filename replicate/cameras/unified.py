@@ -23,6 +23,7 @@ from replicate.config import Table
 from replicate.geometry import Array
 
 MAX_PIXELS = 4096  # image width and height (px): a 16-megapixel image at most
+MIN_FOCAL_PX = 1.0  # focal lengths (px): below a pixel per unit of x every point is one pixel
 MAX_FOCAL_PX = 1e5  # focal lengths and principal point (px)
 MAX_XI = 10.0  # the unified model's mirror parameter (the paper's fish-eye: 1.71)
 
@@ -168,7 +169,7 @@ def intrinsics(c: Table, xi_m: float) -> CameraModel:
     """The camera of a [camera] table's fu, fv, u0, v0, width, height, with ``xi_m``."""
     width, height = c.count("width", maximum=MAX_PIXELS), c.count("height", maximum=MAX_PIXELS)
     return CameraModel(
-        c.positive("fu", MAX_FOCAL_PX), c.positive("fv", MAX_FOCAL_PX),
+        c.number("fu", MIN_FOCAL_PX, MAX_FOCAL_PX), c.number("fv", MIN_FOCAL_PX, MAX_FOCAL_PX),
         c.number("u0", -MAX_FOCAL_PX, MAX_FOCAL_PX), c.number("v0", -MAX_FOCAL_PX, MAX_FOCAL_PX),
         width, height, xi_m,
     )  # fmt: skip
