@@ -127,6 +127,8 @@ class Log:
 
 def _json(meta: dict[str, str], key: str, kind_: type, what: str) -> Any:
     """The metadata value ``key``, JSON of type ``kind_``."""
+    if key not in meta:
+        raise Foreign(key, f"is missing; it should be {what}")
     try:
         value = json.loads(meta[key])
     except (ValueError, RecursionError):
