@@ -171,8 +171,19 @@ def parser() -> argparse.ArgumentParser:
     )
     top.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = top.add_subparsers(dest="command", required=True, parser_class=Parser)
-    sub.add_parser("list", help="one line per shipped experiment").set_defaults(func=cmd_list)
-    p = sub.add_parser("run", help="run an experiment and log it to MCAP")
+    sub.add_parser(
+        "list",
+        help="one line per shipped experiment",
+        description="One line per shipped experiment: its name, robot (or free camera), "
+        "feature sets, the paper's figure and its title.",
+    ).set_defaults(func=cmd_list)
+    p = sub.add_parser(
+        "run",
+        help="run an experiment and log it to MCAP",
+        description="Runs experiments (every feature set they list, or --features) and logs "
+        "each run to MCAP, printing a summary per run; several runs go to local worker "
+        "processes. SIGINT and SIGTERM end every run as interrupted, its log closed.",
+    )
     p.add_argument(
         "experiment", nargs="+",
         help="A1..A7, 1..5 (robot runs B1..B5), .toml files, or all (every shipped one)",

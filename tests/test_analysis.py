@@ -20,6 +20,7 @@ from mcap.writer import Writer
 
 from replicate.analysis import analyze, load_log
 from replicate.analysis.load import read_messages, read_metadata
+from replicate.analysis.metrics import WIDE
 from replicate.analysis.plots import figure
 from replicate.cli import main
 from replicate.errors import UsageError
@@ -236,7 +237,7 @@ def test_analyze_writes_csv_parquet_and_json(shipped_runs, tmp_path):
     assert [r["experiment"] for r in records] == ["A1", "A1"]
     assert parquet["max_v_m_s"].iloc[0] < 1e-9 < parquet["max_v_m_s"].iloc[1]
     table = replicate("analyze", *logs)
-    assert table.returncode == 0 and len(table.stdout.splitlines()) == 3
+    assert table.returncode == 0 and table.stdout.splitlines()[3].startswith("|e| end:")
 
 
 def test_another_global_minimum_reads_other_minimum_in_every_table(shipped_runs, tmp_path):
@@ -251,5 +252,27 @@ def test_another_global_minimum_reads_other_minimum_in_every_table(shipped_runs,
     assert list(pd.read_csv(out["csv"])["outcome"]) == expected
     assert list(pd.read_parquet(out["parquet"])["outcome"]) == expected
     assert [r["outcome"] for r in json.loads(out["json"].read_text())] == expected
-    lines = replicate("analyze", *logs).stdout.splitlines()[1:]
-    assert [line.split()[3] for line in lines] == expected
+    lines = replicate("analyze", *logs).stdout.splitlines()[1:4]
+    assert [line.split()[2] for line in lines] == expected
+
+
+def test_analyze_fits_the_terminal_and_shows_every_column_with_wide(
+    shipped_runs, monkeypatch, capsys
+):
+    """The default: the main columns in 80 characters, their units in a note below; --wide:
+    every column of the table, in blocks as wide as the terminal (CSV has them all)."""
+    logs = [str(shipped_runs(name, features)[1]) for name, features in [("A2", "pp"), ("A6", "sp")]]
+    monkeypatch.setenv("COLUMNS", "80")
+    assert main(["analyze", *logs]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["exp", "set", "outcome", "steps", "|e|", "end", "err", "mm",
+                                "err", "deg", "max", "|v|", "max", "|w|", "cond"]  # fmt: skip
+    assert lines[1].split()[:3] == ["A2", "pp", "other_minimum"]
+    assert "--wide" in " ".join(lines[3:]) and all(len(line) <= 80 for line in lines)
+    monkeypatch.setenv("COLUMNS", "400")
+    assert main(["analyze", *logs, "--wide"]) == 0
+    header, *rows = capsys.readouterr().out.splitlines()
+    for name, (title, _) in WIDE.items():
+        assert title in header, name
+    assert len(rows) == 2 and rows[1].split()[-1] == logs[1]
+    assert set(WIDE) == set(analyze(load_log(logs[0])))

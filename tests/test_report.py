@@ -6,21 +6,27 @@ from __future__ import annotations
 import base64
 import html
 import io
+import os
 import re
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.image
 import pytest
+from helpers import replicate
 from synthetic import CAMERA, perspective, synthetic_log, unit_vectors
 
 from replicate.analysis import load_logs, plots, table
 from replicate.analysis.claims import CHECKS, STRAIGHT_REL, check
+from replicate.analysis.load import read_messages
 from replicate.analysis.report import Section, report_html
 from replicate.cli import main
-from replicate.experiments import available, load, resolve
+from replicate.experiments import EXPERIMENTS_DIR, available, load, resolve
 from replicate.log import RunDescription
 
 EXPERIMENTS = [load(p) for p in available()]
@@ -37,7 +43,7 @@ def all_logs(shipped_runs) -> Path:
 @pytest.fixture(scope="session")
 def report(all_logs, tmp_path_factory) -> str:
     out = tmp_path_factory.mktemp("report") / "report.html"
-    assert main(["report", "--logs", str(all_logs), "--out", str(out)]) == 0
+    assert main(["report", "--from-logs", str(all_logs), "--out", str(out), "-q"]) == 0
     return out.read_text()
 
 
@@ -129,9 +135,125 @@ def test_report_of_a_nine_feature_and_a_seven_joint_log(tmp_path):
 
 
 def test_report_from_a_folder_without_the_logs_is_one_line_exit_2(tmp_path, capsys):
-    assert main(["report", "A2", "--logs", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 2
+    out = tmp_path / "r.html"
+    assert main(["report", "A2", "--from-logs", str(tmp_path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "A2-sp.mcap" in err
+    assert len(err.strip().splitlines()) == 1 and "A2-sp.mcap, A2-pp.mcap" in err
+    assert not out.exists()
+
+
+def test_report_from_logs_reports_what_is_there_and_names_what_is_missing(
+    shipped_runs, tmp_path, capsys
+):
+    """A4's two logs and A2's s_sp: their sections; A2's s_pp, A1 and B1 named in one line
+    on stderr and at the top of the page, which says it is partial."""
+    for name, features in [("A4", "sp"), ("A4", "pp"), ("A2", "sp")]:
+        shutil.copy(shipped_runs(name, features)[1], tmp_path)
+    out = tmp_path / "r.html"
+    args = ["report", "A4", "A2", "A1", "B1", "--from-logs", str(tmp_path), "-o", str(out), "-q"]
+    assert main(args) == 0
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    missing = "A2-pp.mcap, A1-sp.mcap, A1-pp.mcap, B1-sp.mcap"
+    assert f"4 of 7 logs missing from {tmp_path}, not reported: {missing}" in line
+    assert f"`replicate report A1 A2 B1 --log-dir {tmp_path}`" in line
+    page = out.read_text()
+    assert "<b>Partial report</b>: 4 logs were not found" in page and missing in page
+    assert list(sections(page)) == ["A4", "A2"] and "<td>s_pp</td>" not in sections(page)["A2"]
+    assert main(["report", "A4", "--logs", str(tmp_path), "-o", str(out), "-q"]) == 0  # old name
+    assert "Partial report" not in out.read_text()
+
+
+def short_robot_run(folder: Path, name: str, steps: int) -> str:
+    """B4 cut to ``steps`` steps, as a file named ``name``."""
+    text = (EXPERIMENTS_DIR / "B4.toml").read_text()
+    text = text.replace("max_steps = 750", f"max_steps = {steps}")
+    path = folder / f"{name}.toml"
+    path.write_text(text.replace('name = "B4"', f'name = "{name}"'))
+    return str(path)
+
+
+def test_report_logs_are_identical_on_one_worker_or_two(tmp_path):
+    """The same experiments through `report -w 1` and `-w 2`: byte-identical logs and the
+    same page; the progress lines say what was done and how long it took."""
+    robot = short_robot_run(tmp_path, "B4short", 15)
+    logs, pages = {}, {}
+    for workers in ("1", "2"):
+        folder, out = tmp_path / f"w{workers}", tmp_path / f"w{workers}.html"
+        result = replicate("report", "A4", "A1", robot, "-w", workers, "--log-dir", str(folder),
+                           "-o", str(out), cwd=tmp_path)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        logs[workers] = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+        pages[workers] = re.sub(r"\S*w[12]/", "", out.read_text())
+        progress = result.stderr.splitlines()
+        assert re.fullmatch(rf"ran 5 runs in [\d.]+ s on {workers} workers?", progress[0])
+        assert progress[1] == "reading the logs, writing figures and the page ..."
+        assert re.fullmatch(r"figures and page done in [\d.]+ s", progress[2])
+    assert sorted(logs["1"]) == ["A1-pp.mcap", "A1-sp.mcap", "A4-pp.mcap", "A4-sp.mcap",
+                                 "B4short-sp.mcap"]  # fmt: skip
+    assert logs["1"] == logs["2"] and pages["1"] == pages["2"]
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie awaiting its reaper does not)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+@pytest.mark.parametrize(
+    ("signum", "workers"),
+    [(signal.SIGINT, "2"), (signal.SIGTERM, "2"), (signal.SIGTERM, "1")],
+)
+def test_a_signal_stops_the_report_at_once_writing_no_page(tmp_path, signum, workers):
+    """SIGINT to the process group (Ctrl-C) or SIGTERM to the process while two robot runs
+    run: stopped within seconds, exit 130/143, one line, no page, no process left; the
+    running runs' logs closed as interrupted, the simulations queued behind them not run."""
+    robots = [short_robot_run(tmp_path, name, 400) for name in ("Bx", "By")]
+    folder, out = tmp_path / "logs", tmp_path / "r.html"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "replicate.cli", "report", *robots, "A1", "A2", "-w", workers,
+         "--log-dir", str(folder), "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    started = int(workers)
+    deadline = time.monotonic() + 120
+    while len(list(folder.glob("*.partial"))) < started:
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(1.0)
+    workers_pids = children(proc.pid)
+    assert len(workers_pids) == (started + 1 if started > 1 else 0)
+    sent = time.monotonic()
+    if signum == signal.SIGINT:
+        os.killpg(proc.pid, signum)
+    else:
+        proc.send_signal(signum)
+    _, err = proc.communicate(timeout=30)
+    assert time.monotonic() - sent < 5
+    assert proc.returncode == 128 + signum, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert f"{signal.Signals(signum).name} received: report stopped, no page written" in err
+    assert not out.exists()
+    while any(alive(pid) for pid in workers_pids):  # the workers, multiprocessing's tracker
+        assert time.monotonic() - sent < 8, [p for p in workers_pids if alive(p)]
+        time.sleep(0.05)
+    logs = sorted(folder.iterdir())
+    assert [p.name for p in logs] == ["Bx-sp.mcap", "By-sp.mcap"][:started]
+    for log in logs:
+        assert read_messages(log, "/servo")[-1]["status"] == "interrupted"
 
 
 @pytest.mark.parametrize("fmt", ["png", "svg", "pdf"])

@@ -236,7 +236,7 @@ def _analyze_parser(subparsers: argparse._SubParsersAction) -> None:
         help="one row per log: outcome, time to 1 %%, pose error, straightness",
         description="One row of figures per run log: outcome, steps, final |e|, final pose "
         "error, largest velocities and cond(L_v) on the terminal (--wide: also the camera, "
-        "time to 1 %% of |e0|, path and image straightness, ...); every column in the "
+        "time to 1 % of |e0|, path and image straightness, ...); every column in the "
         "--csv, --parquet or --json file.",
     )
     p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="MCAP logs of runs")
