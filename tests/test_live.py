@@ -9,6 +9,7 @@ import json
 import struct
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -50,7 +51,9 @@ async def _first_message(ws, subscription: int) -> dict:
                 return json.loads(frame[13:])
 
 
-async def _watch(port: int, started: threading.Event, runs: threading.Thread) -> tuple:
+async def _watch(
+    port: int, started: threading.Event, received: threading.Event, runs: threading.Thread
+) -> tuple:
     """Connect, then start the run; the /servo advertisement and one /servo message."""
     async with websockets.connect(f"ws://{HOST}:{port}", subprotocols=[SUBPROTOCOL]) as ws:
         started.set()
@@ -58,6 +61,7 @@ async def _watch(port: int, started: threading.Event, runs: threading.Thread) ->
         subscribe = {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]}
         await ws.send(json.dumps(subscribe))
         message = await _first_message(ws, 7)
+        received.set()
         await asyncio.to_thread(runs.join, TIMEOUT_S)
         return channel, message
 
@@ -65,17 +69,25 @@ async def _watch(port: int, started: threading.Event, runs: threading.Thread) ->
 def test_live_run_serves_its_channels_and_still_logs(tmp_path: Path):
     server = LiveServer(0)
     log = tmp_path / "A2-sp.mcap"
-    started = threading.Event()
+    started, received = threading.Event(), threading.Event()
+    # a run that lasts until the client has its message (never converging, 5000 steps at
+    # most), then stops as interrupted: a loaded machine cannot make it end too soon
+    exp = resolve("A2")
+    exp = replace(exp, stop=replace(exp.stop, tolerance=1e-300))
 
     def run_when_watched() -> None:
         started.wait(TIMEOUT_S)
-        run(resolve("A2"), "sp", log, recorder=lambda *a: LiveRecorder(*a, server=server))
+
+        def stop() -> str | None:
+            return "the client has its message" if received.is_set() else None
+
+        run(exp, "sp", log, recorder=lambda *a: LiveRecorder(*a, server=server), interrupted=stop)
 
     runs = threading.Thread(target=run_when_watched, daemon=True)
     runs.start()
     try:
         channel, message = asyncio.run(
-            asyncio.wait_for(_watch(server.port, started, runs), TIMEOUT_S)
+            asyncio.wait_for(_watch(server.port, started, received, runs), TIMEOUT_S)
         )
     finally:
         server.stop()
@@ -84,7 +96,7 @@ def test_live_run_serves_its_channels_and_still_logs(tmp_path: Path):
     assert channel["schemaEncoding"] == "jsonschema"
     assert json.loads(channel["schema"]) == SERVO_SCHEMA
     assert {"t", "k", "s", "e", "v", "status"} <= message.keys()
-    assert load_log(log).outcome == "converged"  # the log as a run without --live writes it
+    assert load_log(log).outcome == "interrupted"  # the log is written as without --live
 
 
 def test_live_without_the_sdk_names_the_extra(tmp_path, monkeypatch, capsys):
