@@ -135,8 +135,8 @@ def servo(
             elif k >= stop.max_steps:
                 status, why = Status.MAX_STEPS, f"{stop.max_steps} steps without converging"
                 v = np.zeros(6)
-        translation, rotation = pose_error(obs.cdMc)
         if status is not None:
+            translation, rotation = pose_error(obs.cdMc)
             status = final_status(status, translation, np.degrees(rotation))
         max_v = max(max_v, float(np.linalg.norm(v[:3])))
         max_w = max(max_w, float(np.linalg.norm(v[3:])))
