@@ -20,7 +20,8 @@ from pathlib import Path
 
 PHASES = {
     "runs": re.compile(r"ran (\d+) runs in ([\d.]+) s on (\d+ workers?)"),
-    "page": re.compile(r"figures and page done in ([\d.]+) s"),
+    "logs": re.compile(r"read the logs in ([\d.]+) s"),
+    "page": re.compile(r"figures and page written in ([\d.]+) s"),
 }
 
 
@@ -38,13 +39,13 @@ def report(experiments: list[str], workers: int, folder: Path) -> tuple[float, s
 
 def phases(wall: float, stderr: str) -> str:
     """The phases ``report`` printed, and start-up as what remains of ``wall``."""
-    runs, page = PHASES["runs"].search(stderr), PHASES["page"].search(stderr)
-    if runs is None or page is None:
+    runs, logs, page = (pattern.search(stderr) for pattern in PHASES.values())
+    if runs is None or logs is None or page is None:
         return "phases not printed"
-    ran, page_s = float(runs.group(2)), float(page.group(1))
+    ran, read, drawn = float(runs.group(2)), float(logs.group(1)), float(page.group(1))
     return (
-        f"{runs.group(1)} runs {ran:.1f} s on {runs.group(3)}, "
-        f"logs+figures+page {page_s:.1f} s, start-up and the rest {wall - ran - page_s:.1f} s"
+        f"{runs.group(1)} runs {ran:.1f} s on {runs.group(3)}, reading the logs {read:.1f} s, "
+        f"figures and page {drawn:.1f} s, start-up and the rest {wall - ran - read - drawn:.1f} s"
     )
 
 

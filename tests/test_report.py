@@ -186,8 +186,9 @@ def test_report_logs_are_identical_on_one_worker_or_two(tmp_path):
         pages[workers] = re.sub(r"\S*w[12]/", "", out.read_text())
         progress = result.stderr.splitlines()
         assert re.fullmatch(rf"ran 5 runs in [\d.]+ s on {workers} workers?", progress[0])
-        assert progress[1] == "reading the logs, writing figures and the page ..."
-        assert re.fullmatch(r"figures and page done in [\d.]+ s", progress[2])
+        assert re.fullmatch(r"read the logs in [\d.]+ s; writing figures and the page \.\.\.",
+                            progress[1])  # fmt: skip
+        assert re.fullmatch(r"figures and page written in [\d.]+ s", progress[2])
     assert sorted(logs["1"]) == ["A1-pp.mcap", "A1-sp.mcap", "A4-pp.mcap", "A4-sp.mcap",
                                  "B4short-sp.mcap"]  # fmt: skip
     assert logs["1"] == logs["2"] and pages["1"] == pages["2"]

@@ -165,11 +165,12 @@ def _report(
     if len(missing) == expected:
         raise UsageError(f"nothing to report: {report.missing_line(missing, expected, folder)}")
     start = time.monotonic()
-    _say(args, "reading the logs, writing figures and the page ...")
     sections = report.existing_logs(experiments, folder, args.max_chunk_bytes)
+    read = time.monotonic()
+    _say(args, f"read the logs in {read - start:.1f} s; writing figures and the page ...")
     page = report.report_html(sections, missing)
     _writing(args.out, partial(_write_atomically, text=page))
-    _say(args, f"figures and page done in {time.monotonic() - start:.1f} s")
+    _say(args, f"figures and page written in {time.monotonic() - read:.1f} s")
     if missing:
         line = report.missing_line(missing, expected, folder)
         print(f"replicate: warning: {line}", file=sys.stderr)
