@@ -183,7 +183,7 @@ def test_report_logs_are_identical_on_one_worker_or_two(tmp_path):
                            "-o", str(out), cwd=tmp_path)  # fmt: skip
         assert result.returncode == 0, result.stderr
         logs[workers] = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
-        pages[workers] = re.sub(r"\S*w[12]/", "", out.read_text())
+        pages[workers] = out.read_text().replace(f"{folder}/", "")  # the log folder named
         progress = result.stderr.splitlines()
         assert re.fullmatch(rf"ran 5 runs in [\d.]+ s on {workers} workers?", progress[0])
         assert re.fullmatch(r"read the logs in [\d.]+ s; writing figures and the page \.\.\.",
