@@ -53,13 +53,12 @@ def with_tiny_renderer(name: str):
     return replace(exp, platform_config=replace(exp.platform_config, renderer="tiny"))
 
 
-@pytest.mark.parametrize(
-    "name",
-    ["B1", *(pytest.param(n, marks=pytest.mark.slow) for n in ROBOT[1:])],
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ROBOT)
 def test_robot_experiment_converges_with_tiny_renderer(tmp_path, name):
-    """The same runs drawn by pybullet's TinyRenderer (the fallback without EGL): B1 in
-    every test run, B2-B5 in the slow set (``pytest -m slow``: about 6 minutes)."""
+    """The same runs drawn by pybullet's TinyRenderer (the fallback without EGL), in the
+    slow set (``pytest -m slow``: about 6 minutes); every test run renders B1's start with
+    TinyRenderer too (test_rendering.py, test_gl.py's fallback)."""
     summary = run(with_tiny_renderer(name), "sp", tmp_path / f"{name}.mcap")
     assert summary.status == "converged", summary.reason
     assert summary.final_translation_m < 1e-3

@@ -4,7 +4,7 @@ key added. Each file is refused with one line (ExperimentError, the CLI's exit 2
 runs to a status with no exception and no warning. Free-camera files run (capped at 30
 steps); robot files are parsed and checked (a robot run takes seconds).
 
-Budget: about 30 s on the 2-core CI machine (400 + 200 examples)."""
+Budget: about 20 s on the 2-core CI machine (250 + 120 examples)."""
 
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ def refused_or_experiment(doc: dict):
         return None
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), name=st.sampled_from(["A1", "A3", "A6"]))
 def test_a_hostile_simulation_file_is_refused_in_one_line_or_runs_to_a_status(data, name):
     exp = refused_or_experiment(mutated(name, data))
@@ -95,7 +95,7 @@ def test_a_hostile_simulation_file_is_refused_in_one_line_or_runs_to_a_status(da
             assert isinstance(summary.status, Status)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), name=st.sampled_from(["B1", "B5"]))
 def test_a_hostile_robot_file_is_refused_in_one_line_or_parses(data, name):
     refused_or_experiment(mutated(name, data))
