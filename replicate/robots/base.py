@@ -9,13 +9,14 @@ in f, ``eJe`` the same twist in e, both with ``v`` the velocity of e's origin. A
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from replicate.geometry import Array, skew
+from replicate.geometry import Array, skew, theta_u
 
 
 class Robot(Protocol):
@@ -75,3 +76,66 @@ def twist_transform(aMb: ArrayLike) -> Array:
     aVb[:3, :3] = aVb[3:, 3:] = R
     aVb[:3, 3:] = skew(t) @ R
     return aVb
+
+
+def pose_residual(fMe_target: Array, fMe_q: Array) -> Array:
+    """``(p* - p, thetau(R* R^T))`` in f: the twist, to first order, that moves fMe_q to target."""
+    return np.concatenate(
+        [fMe_target[:3, 3] - fMe_q[:3, 3], theta_u(fMe_target[:3, :3] @ fMe_q[:3, :3].T)]
+    )
+
+
+def damped_inverse_kinematics(
+    fMe: Callable[[Array], Array],
+    fJe: Callable[[Array], Array],
+    manipulability: Callable[[Array], float],
+    joint_limits: Array,
+    manipulability_min: float,
+    fMe_target: ArrayLike,
+    q_seed: ArrayLike,
+    tol: float,
+    max_iter: int,
+) -> Array:
+    """Joint angles q, inside ``joint_limits``, with ``fMe(q) = fMe_target``, for any serial
+    arm given its kinematics.
+
+    Damped least squares (Levenberg-Marquardt, after Sugihara, T-RO 2011) from ``q_seed``:
+    ``q <- clip(q + J^T (J J^T + lambda^2 I)^-1 e)``, ``J = fJe(q)`` (6 x n), ``e`` the
+    residual ``pose_residual`` in f, ``lambda^2 = |e|^2 + 1e-9``; each step is the
+    minimum-norm joint motion for its residual (a redundant arm keeps its seed's
+    self-motion). Stops once the position error is below ``tol`` m and the rotation error
+    below ``tol`` rad. Raises ValueError when it does not converge (pose out of reach), or
+    converges at a joint limit or where the manipulability is below ``manipulability_min``.
+    """
+    fMe_target = np.asarray(fMe_target, dtype=float)
+    lower, upper = joint_limits[:, 0], joint_limits[:, 1]
+    q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
+    converged, e = False, np.zeros(6)
+    for _ in range(max_iter):
+        e = pose_residual(fMe_target, fMe(q))
+        converged = np.linalg.norm(e[:3]) < tol and np.linalg.norm(e[3:]) < tol
+        if converged:
+            break
+        J = fJe(q)
+        damping = e @ e + 1e-9
+        q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e), lower, upper)
+    at_limit = (np.flatnonzero((q - lower < 1e-6) | (upper - q < 1e-6)) + 1).tolist()
+    if not converged:
+        raise ValueError(
+            f"inverse_kinematics: no convergence in {max_iter} iterations (residual "
+            f"{np.linalg.norm(e[:3]):.3g} m, {np.linalg.norm(e[3:]):.3g} rad"
+            + (f", stuck at the limit of joint(s) {at_limit}" if at_limit else "")
+            + "): the pose is out of reach or beyond the joint limits; try another q_seed "
+            "or a pose closer to the arm's workspace centre"
+        )
+    if at_limit:
+        raise ValueError(
+            f"inverse_kinematics: pose reached only at the limit of joint(s) {at_limit}; "
+            "try another q_seed or a pose inside the joint limits"
+        )
+    if manipulability(q) < manipulability_min:
+        raise ValueError(
+            f"inverse_kinematics: solution near a singularity (manipulability "
+            f"{manipulability(q):.2g} m^3 < {manipulability_min}); try a pose away from it"
+        )
+    return q

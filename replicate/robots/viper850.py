@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from replicate.geometry import Array, theta_u
-from replicate.robots.base import eJe, yoshikawa
+from replicate.geometry import Array
+from replicate.robots.base import damped_inverse_kinematics, eJe, yoshikawa
 from replicate.shipped import URDF_DIR
 
 # Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
@@ -92,57 +92,22 @@ def manipulability(q: ArrayLike) -> float:
     return yoshikawa(fJe(q))
 
 
-def _pose_residual(fMe_target: Array, fMe_q: Array) -> Array:
-    """``(p* - p, thetau(R* R^T))`` in f: the twist, to first order, that moves fMe_q to target."""
-    return np.concatenate(
-        [fMe_target[:3, 3] - fMe_q[:3, 3], theta_u(fMe_target[:3, :3] @ fMe_q[:3, :3].T)]
-    )
-
-
 def inverse_kinematics(
     fMe_target: ArrayLike, q_seed: ArrayLike, tol: float = 1e-9, max_iter: int = 200
 ) -> Array:
-    """Joint angles q, inside JOINT_LIMITS, with ``fMe(q) = fMe_target``.
-
-    Damped least squares (Levenberg-Marquardt, after Sugihara, T-RO 2011) from ``q_seed``:
-    ``q <- clip(q + J^T (J J^T + lambda^2 I)^-1 e)``, ``J = fJe(q)``, ``e`` the residual
-    ``(p* - p, thetau(R* R^T))`` in f, ``lambda^2 = |e|^2 + 1e-9``; stops once the position
-    error is below ``tol`` m and the rotation error below ``tol`` rad. Raises ValueError when
-    it does not converge (pose out of reach), or converges at a joint limit or at a
-    near-singular configuration (manipulability below MANIPULABILITY_MIN).
-    """
-    fMe_target = np.asarray(fMe_target, dtype=float)
-    lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
-    q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
-    converged, e = False, np.zeros(6)
-    for _ in range(max_iter):
-        e = _pose_residual(fMe_target, fMe(q))
-        converged = np.linalg.norm(e[:3]) < tol and np.linalg.norm(e[3:]) < tol
-        if converged:
-            break
-        J = fJe(q)
-        damping = e @ e + 1e-9
-        q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e), lower, upper)
-    at_limit = (np.flatnonzero((q - lower < 1e-6) | (upper - q < 1e-6)) + 1).tolist()
-    if not converged:
-        raise ValueError(
-            f"inverse_kinematics: no convergence in {max_iter} iterations (residual "
-            f"{np.linalg.norm(e[:3]):.3g} m, {np.linalg.norm(e[3:]):.3g} rad"
-            + (f", stuck at the limit of joint(s) {at_limit}" if at_limit else "")
-            + "): the pose is out of reach or beyond the joint limits; try another q_seed "
-            "or a pose closer to the arm's workspace centre"
-        )
-    if at_limit:
-        raise ValueError(
-            f"inverse_kinematics: pose reached only at the limit of joint(s) {at_limit}; "
-            "try another q_seed or a pose inside the joint limits"
-        )
-    if manipulability(q) < MANIPULABILITY_MIN:
-        raise ValueError(
-            f"inverse_kinematics: solution near a singularity (manipulability "
-            f"{manipulability(q):.2g} m^3 < {MANIPULABILITY_MIN}); try a pose away from it"
-        )
-    return q
+    """Joint angles q, inside JOINT_LIMITS, with ``fMe(q) = fMe_target``
+    (``base.damped_inverse_kinematics``)."""
+    return damped_inverse_kinematics(
+        fMe,
+        fJe,
+        manipulability,
+        JOINT_LIMITS,
+        MANIPULABILITY_MIN,
+        fMe_target,
+        q_seed,
+        tol,
+        max_iter,
+    )
 
 
 @dataclass(frozen=True)
