@@ -7,6 +7,10 @@ frame and ``m_ik`` the pixel of point i:
 - final pose error: ``|c*tc|`` (mm) and ``|thetau(c*Rc)|`` (deg) of the last /camera_pose;
 - path ratio: ``sum_k |c_{k+1} - c_k| / |c_N - c_0|``, 1 for a straight path (undefined,
   NaN, when the camera ends within ``MIN_CHORD_M`` of where it started);
+- smooth translational velocity: ``max_k |mean(v_{k-w+1..k})|``, the largest norm of the
+  translational velocity averaged over ``SMOOTH_S`` (w steps): what a frame-to-frame noise
+  leaves of it (white noise shrinks as 1/sqrt(w), a slowly varying part stays);
+- mean translational velocity: the time average of ``|v_k|`` over the run;
 - image deviation: ``max_i max_k dist(m_ik, [m_i0, m_iN])``, the largest distance of a
   point's image path to the segment from its first to its last pixel (px); relative: each
   point's deviation over its segment's length, the largest.
@@ -28,6 +32,7 @@ from replicate.geometry import Array
 
 MIN_CHORD_M = 1e-3  # below this the start-to-end distance cannot normalise a path length
 FRACTION = 0.01  # "time to 1 % of the initial error"
+SMOOTH_S = 0.4  # the averaging window of the smooth translational velocity (s)
 
 # column -> (header on the terminal, format)
 COLUMNS: dict[str, tuple[str, str]] = {
@@ -49,6 +54,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
 # the rest of ``analyze``'s row, shown by ``analyze --wide``
 WIDE: dict[str, tuple[str, str]] = COLUMNS | {
     "duration_s": ("duration (s)", "{:.2f}"),
+    "max_v_smooth_m_s": (f"max |v| {SMOOTH_S:g} s avg", "{:.3g}"),
+    "mean_v_m_s": ("mean |v| (m/s)", "{:.3g}"),
     "path_length_m": ("path (m)", "{:.4f}"),
     "image_deviation_rel": ("img dev (rel)", "{:.3f}"),
     "truncated": ("truncated", "{}"),
@@ -119,6 +126,30 @@ def _image_deviation(log: Log) -> tuple[float, float]:
     return max(deviations), max(relative)
 
 
+def smoothed(v: Array, window: int) -> Array:
+    """The moving average of the rows of ``v`` (n, d) over ``window`` rows (n - window + 1
+    of them; none when the run is shorter than the window)."""
+    if window < 1 or len(v) < window:
+        return np.empty((0, v.shape[1]))
+    c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
+    return (c[window:] - c[:-window]) / window
+
+
+def _velocity_figures(servo: pd.DataFrame) -> dict[str, float]:
+    """The smooth (SMOOTH_S moving average) and mean translational velocity of a run."""
+    v = servo[["vx", "vy", "vz"]].to_numpy(float)
+    v = v[np.isfinite(v).all(axis=1)]
+    t = servo["t"].to_numpy(float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    window = max(1, round(SMOOTH_S / dt)) if np.isfinite(dt) and dt > 0 else 1
+    smooth = np.linalg.norm(smoothed(v, window), axis=1)
+    nan = float("nan")
+    return {
+        "max_v_smooth_m_s": float(smooth.max()) if smooth.size else nan,
+        "mean_v_m_s": float(np.linalg.norm(v, axis=1).mean()) if len(v) else nan,
+    }
+
+
 def _max_norm(df: pd.DataFrame, columns: list[str]) -> float:
     """The largest finite norm of the rows of ``columns`` (NaN without one)."""
     norms = np.linalg.norm(df[columns].to_numpy(float), axis=1)
@@ -146,6 +177,8 @@ def _analyzed(log: Log) -> dict[str, Any]:
         "duration_s": nan,
         "path_length_m": nan,
         "image_deviation_rel": nan,
+        "max_v_smooth_m_s": nan,
+        "mean_v_m_s": nan,
     }
     if servo is not None and not servo.empty:
         e_norm = np.linalg.norm(servo[log.feature_columns("e")].to_numpy(float), axis=1)
@@ -158,7 +191,7 @@ def _analyzed(log: Log) -> dict[str, Any]:
             "max_v_m_s": _max_norm(servo, ["vx", "vy", "vz"]),
             "max_w_rad_s": _max_norm(servo, ["wx", "wy", "wz"]),
             "max_cond_Lv": float(servo["cond_Lv"].max()),  # NaN: a set without L_v
-        }
+        } | _velocity_figures(servo)
     if pose is not None and not pose.empty:
         c = pose[["tx", "ty", "tz"]].to_numpy(float)
         last = pose.iloc[-1]
