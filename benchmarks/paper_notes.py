@@ -369,6 +369,11 @@ def pp_outcome(exp: Experiment, features: str = "pp") -> tuple[str, int]:
     return result.statuses[0], int(result.steps[0])
 
 
+HEIGHTS = (0.0, 0.05, 0.10, 0.15, 0.20, 0.25, *(k / 100 for k in range(26, 35)), 0.35, 0.40)
+"""The heights of table 3 (m): 0.15 is r times 0.30, the extraction's r(0, 1, 0.30) read
+literally; 0.30, SPEC's reading; 0.26-0.34 by 0.01 around it."""
+
+
 def at_height(exp: Experiment, z: float) -> Experiment:
     """``exp`` with every point at height z (m) in the target frame (0.30 as shipped)."""
     P = exp.points.copy()
@@ -437,7 +442,7 @@ def table_height() -> None:
     print("\n## 3. s_pp with the points at height z in the target frame\n")
     print("| z (m) | A2 s_pp | A6 s_pp |")
     print("|---|---|---|")
-    for z in (0.0, 0.15, 0.25, 0.29, 0.30, 0.31, 0.35):
+    for z in HEIGHTS:
         cells = [pp_outcome(at_height(resolve(n), z)) for n in ("A2", "A6")]
         print(f"| {z:.2f} | " + " | ".join(f"{s} ({k})" for s, k in cells) + " |")
 

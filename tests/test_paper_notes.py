@@ -122,6 +122,11 @@ def test_a_uniform_depth_error_leaves_cond_Lv_unchanged():
     for a in (0.1, 0.5, 2.0, 7.0):
         assert np.isclose(np.linalg.cond(s.L_v(a * s.ranges)), np.linalg.cond(s.L_v()))
         np.testing.assert_allclose(s.L_v(a * s.ranges), s.L_v() / a, rtol=1e-12)
+        # the whole Lhat is not (1/a) L (section III-B prints it so): L_w does not depend on
+        # the depths, only the translational columns scale
+        L, La = s.L(), s.L(a * s.ranges)
+        np.testing.assert_allclose(La[:, :3], L[:, :3] / a, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(La[:, 3:], L[:, 3:])
 
 
 def test_a6_drops_below_70_at_step_5_when_a7_is_at_95():
