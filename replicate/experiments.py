@@ -22,6 +22,7 @@ import numpy as np
 
 from replicate import shipped
 from replicate.cameras import CameraModel, read_camera
+from replicate.claims import VARIANTS, ClaimSpec, read_claims, variant_runs
 from replicate.config import LIMIT, ExperimentError, Pose, Table
 from replicate.control import Control
 from replicate.faults import Faults
@@ -37,21 +38,18 @@ DEFAULT_ROBOT = "viper850"
 
 @dataclass(frozen=True)
 class Paper:
+    """What the paper reports about an experiment, and its claims: per feature set, each
+    claim by name with the bounds it is checked against (``replicate.claims``)."""
+
     section: str
     figure: str
     reports: str
-    claims: dict[str, list[str]] = field(default_factory=dict)
+    claims: dict[str, dict[str, ClaimSpec]] = field(default_factory=dict)
 
     @staticmethod
-    def read(t: Table) -> Paper:
+    def read(t: Table, sets: tuple[str, ...]) -> Paper:
         p = t.table("paper")
-        p.note("claims", "table", "feature set -> list of claim names", "{}")
-        claims = p.get("claims", dict, {})
-        if not all(
-            isinstance(v, list) and all(isinstance(c, str) and len(c) <= 100 for c in v)
-            for v in claims.values()
-        ):
-            raise ExperimentError("paper.claims: expected lists of claim names per feature set")
+        claims = read_claims(p.table("claims", {}), sets)
         paper = Paper(
             p.text("section"), p.text("figure"), p.text("reports", max_length=1000), claims
         )
@@ -203,13 +201,14 @@ def parse(
     cdMo, cdMc = Pose.read(t, "desired"), Pose.read(t, "initial")
     _check_view(points, camera, cdMo, cdMc)  # before any feature is computed at these poses
     control = Control.read(t)
+    features = _features(t, points, cdMo, control.pair)
     exp = Experiment(
         name=_name(t),
         title=t.text("title"),
         platform=t.data["platform"],
-        features=_features(t, points, cdMo, control.pair),
+        features=features,
         seed=t.count("seed", 0, minimum=0, maximum=2**63 - 1),
-        paper=Paper.read(t),
+        paper=Paper.read(t, features),
         camera=camera,
         points=points,
         cdMo=cdMo,
@@ -224,6 +223,8 @@ def parse(
         raise ExperimentError("faults.blob needs rendered images: use it in a robot experiment")
     _check_indices(exp)
     platform.check(exp)
+    for _, variant in variant_runs(exp.paper.claims):
+        VARIANTS[variant](exp)  # refused here where the variant does not apply
     t.done()
     return exp
 

@@ -252,3 +252,13 @@ def pose_error(aMb: ArrayLike) -> tuple[Array, Array]:
     """The translation norm (m) and rotation angle (rad) of aMb: its distance from identity."""
     aMb = np.asarray(aMb, dtype=float)
     return norm(aMb[..., :3, 3]), norm(theta_u(aMb[..., :3, :3]))
+
+
+def circumcircle(P: ArrayLike) -> tuple[Array, float, Array]:
+    """Centre, radius and unit normal of the circle through the three points P (3, 3): the
+    section of the cylinder of singularities (SPEC 7)."""
+    P = np.asarray(P, dtype=float)
+    a, b = P[1] - P[0], P[2] - P[0]
+    n = np.cross(a, b)
+    centre = P[0] + (b @ b * np.cross(n, a) + a @ a * np.cross(b, n)) / (2 * n @ n)
+    return centre, float(np.linalg.norm(centre - P[0])), n / np.linalg.norm(n)

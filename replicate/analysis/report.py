@@ -15,7 +15,8 @@ import signal
 import sys
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +25,11 @@ from tqdm import tqdm
 
 from replicate import __version__
 from replicate.analysis import plots
-from replicate.analysis.claims import Claim, check
+from replicate.analysis.claims.base import Claim, Evidence, Run, check_all
 from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
 from replicate.analysis.scan import MAX_CHUNK_BYTES
+from replicate.claims import PlannedRun, planned_runs
 from replicate.cli import Interrupts
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
@@ -40,6 +42,7 @@ body { font-family: sans-serif; max-width: 1300px; margin: 2em auto; color: #222
 table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }
 th { background: #eee; }
+td.note { text-align: left; max-width: 28em; font-size: 0.85em; }
 td.pass { background: #d9f2d9; } td.fail { background: #f7d4d4; } td.none { background: #eee; }
 .paper { background: #f6f6ff; border-left: 4px solid #88a; padding: 0.5em 1em; }
 img { max-width: 100%; }
@@ -50,25 +53,41 @@ VERDICT = {True: ("pass", "PASS"), False: ("fail", "FAIL"), None: ("none", "not 
 
 @dataclass
 class Section:
-    """One experiment in the report: its definition, its runs' logs and their rows."""
+    """One experiment in the report: its definition, its runs' logs and their rows, and the
+    logs and rows of the variant runs its claims compare with (``paired``, keyed
+    "<set>-<variant>")."""
 
     exp: Experiment
     logs: list[Log]
     rows: pd.DataFrame
+    paired: dict[str, Log] = field(default_factory=dict)
 
-    @property
+    @cached_property
+    def paired_rows(self) -> pd.DataFrame:
+        rows = table(self.paired.values())
+        if not rows.empty:
+            rows["features"] = list(self.paired)
+        return rows
+
+    @cached_property
     def claims(self) -> list[tuple[str, Claim]]:
-        """(feature set, claim) for every claim the paper makes about these runs."""
-        out = []
-        for log, row in zip(self.logs, self.rows.to_dict("records"), strict=True):
-            for name in self.exp.paper.claims.get(log.features, []):
-                out.append((log.features, check(name, row)))
-        return out
+        """(feature set, claim) for every claim the paper makes about these runs (each
+        checked once: a claim may run a sweep)."""
+        runs = {
+            log.features: Run(log, row)
+            for log, row in zip(self.logs, self.rows.to_dict("records"), strict=True)
+        }
+        for (key, log), row in zip(
+            self.paired.items(), self.paired_rows.to_dict("records"), strict=True
+        ):
+            runs[key] = Run(log, row)
+        return check_all(Evidence(self.exp, runs))
 
 
 def log_paths(exp: Experiment, folder: Path) -> list[Path]:
-    """Where ``replicate run`` puts the logs of ``exp``: folder/<name>-<features>.mcap."""
-    return [folder / f"{exp.name}-{features}.mcap" for features in exp.features]
+    """Where the report's runs of ``exp`` log: folder/<name>-<features>.mcap as ``replicate
+    run`` writes them, then its claims' variant runs (``replicate.claims.planned_runs``)."""
+    return [run.path for run in planned_runs(exp, folder)]
 
 
 VARIABLE = {"source", "paper", "title", "features"}
@@ -107,9 +126,11 @@ def _filing_problem(log: Log, exp: Experiment, features: str) -> str | None:
     return None
 
 
-def missing_logs(experiments: Sequence[Experiment], folder: Path) -> list[Path]:
-    """The logs of ``experiments`` that ``folder`` lacks."""
-    return [path for exp in experiments for path in log_paths(exp, folder) if not path.is_file()]
+def missing_logs(experiments: Sequence[Experiment], folder: Path) -> list[PlannedRun]:
+    """The runs of ``experiments`` whose logs ``folder`` lacks."""
+    return [
+        run for exp in experiments for run in planned_runs(exp, folder) if not run.path.is_file()
+    ]
 
 
 def existing_logs(
@@ -122,31 +143,29 @@ def existing_logs(
     interrupted run as a result."""
     sections = []
     for exp in experiments:
-        found = [
-            (path, features)
-            for path, features in zip(log_paths(exp, folder), exp.features, strict=True)
-            if path.is_file()
-        ]
-        if not found:
+        found = [run for run in planned_runs(exp, folder) if run.path.is_file()]
+        if not any(run.variant is None for run in found):
             continue
-        logs = load_logs([path for path, _ in found], max_chunk_bytes)
-        for log, (_, features) in zip(logs, found, strict=True):
-            problem = _filing_problem(log, exp, features)
+        logs = load_logs([run.path for run in found], max_chunk_bytes)
+        for log, run in zip(logs, found, strict=True):
+            problem = _filing_problem(log, run.exp, run.features)
             if problem is not None:
                 raise UsageError(
-                    f"{log.path}: filed under {exp.name} s_{features}, but {problem}; rerun "
-                    f"it with `replicate run {exp.source or exp.name} --out {folder}`"
+                    f"{log.path}: filed under {exp.name} s_{run.key}, but {problem}; rerun "
+                    f"it with `replicate report {exp.source or exp.name} --log-dir {folder}`"
                 )
-        sections.append(Section(exp, logs, table(logs)))
+        main = [log for log, run in zip(logs, found, strict=True) if run.variant is None]
+        paired = {run.key: log for log, run in zip(logs, found, strict=True) if run.variant}
+        sections.append(Section(exp, main, table(main), paired))
     return sections
 
 
-def missing_line(missing: Sequence[Path], expected: int, folder: Path) -> str:
+def missing_line(missing: Sequence[PlannedRun], expected: int, folder: Path) -> str:
     """One line naming the logs ``--from-logs`` did not find, and how to make them."""
-    names = sorted({path.stem.rsplit("-", 1)[0] for path in missing})
+    names = sorted({run.exp.name for run in missing})
     return (
         f"{len(missing)} of {expected} logs missing from {folder}, not reported: "
-        f"{', '.join(path.name for path in missing)}; `replicate report {' '.join(names)} "
+        f"{', '.join(run.path.name for run in missing)}; `replicate report {' '.join(names)} "
         f"--log-dir {folder}` runs them"
     )
 
@@ -156,9 +175,9 @@ def report_jobs(experiments: Sequence[Experiment], folder: Path) -> list[Job]:
     runs (10 to 20 s each, rendering) first so that the short simulations fill the
     workers' time at the end."""
     jobs = [
-        Job(exp, features, path)
+        Job(run.exp, run.features, run.path)
         for exp in experiments
-        for features, path in zip(exp.features, log_paths(exp, folder), strict=True)
+        for run in planned_runs(exp, folder)
     ]
     return sorted(jobs, key=lambda job: not PLATFORMS[job.exp.platform].renders)
 
@@ -207,7 +226,7 @@ def _claims_html(claims: Iterable[tuple[str, str, Claim]], show_experiment: bool
     first = "<th>experiment</th>" if show_experiment else ""
     lines = [
         f"<table><tr>{first}<th>set</th><th>claim</th><th>criterion</th>"
-        "<th>measured</th><th>verdict</th></tr>"
+        "<th>measured</th><th>verdict</th><th>note</th></tr>"
     ]
     for name, features, c in claims:
         css, word = VERDICT[c.passed]
@@ -215,7 +234,8 @@ def _claims_html(claims: Iterable[tuple[str, str, Claim]], show_experiment: bool
         lines.append(
             f"<tr>{cell if show_experiment else ''}<td>s_{html.escape(features)}</td>"
             f"<td>{html.escape(c.name)}</td><td>{html.escape(c.criterion)}</td>"
-            f'<td>{html.escape(c.measured)}</td><td class="{css}">{word}</td></tr>'
+            f'<td>{html.escape(c.measured)}</td><td class="{css}">{word}</td>'
+            f'<td class="note">{html.escape(c.note)}</td></tr>'
         )
     return "\n".join([*lines, "</table>"])
 
@@ -229,6 +249,7 @@ def _section_html(s: Section) -> str:
 reports: {html.escape(p.reports)}</div>
 <h3>Measured</h3>
 {_rows_html(s.rows)}
+{_paired_html(s)}
 <h3>Claims</h3>
 {_claims_html(((s.exp.name, f, c) for f, c in s.claims), show_experiment=False)}
 <h3>Figures</h3>
@@ -236,22 +257,41 @@ reports: {html.escape(p.reports)}</div>
 </section>"""
 
 
-def _missing_html(missing: Sequence[Path]) -> str:
+def _paired_html(s: Section) -> str:
+    if not s.paired:
+        return ""
+    return (
+        "<p>The variant runs its claims compare with (set-variant: exact_eMc, the controller "
+        f"believing the true camera mounting):</p>\n{_rows_html(s.paired_rows)}"
+    )
+
+
+def _missing_html(missing: Sequence[PlannedRun]) -> str:
     if not missing:
         return ""
-    names = ", ".join(html.escape(path.name) for path in missing)
+    names = ", ".join(html.escape(run.path.name) for run in missing)
     return (
         f'<p class="missing"><b>Partial report</b>: {len(missing)} logs were not found, and '
         f"neither their runs nor their claims are in it: {names}.</p>"
     )
 
 
-def report_html(sections: Sequence[Section], missing: Sequence[Path] = ()) -> str:
+def all_claims(sections: Sequence[Section]) -> list[tuple[str, str, Claim]]:
+    """(experiment, feature set, claim) of every section."""
+    return [(s.exp.name, f, c) for s in sections for f, c in s.claims]
+
+
+def tally(claims: Iterable[Claim]) -> tuple[int, int]:
+    """How many claims pass, of how many checked."""
+    checked = [c for c in claims if c.passed is not None]
+    return sum(bool(c.passed) for c in checked), len(checked)
+
+
+def report_html(sections: Sequence[Section], missing: Sequence[PlannedRun] = ()) -> str:
     """The whole report as one HTML document; ``missing``: the logs it lacks, named at
     its top as a partial report."""
-    everything = [(s.exp.name, f, c) for s in sections for f, c in s.claims]
-    checked = [c for _, _, c in everything if c.passed is not None]
-    passed = sum(bool(c.passed) for c in checked)
+    everything = all_claims(sections)
+    passed, checked = tally(c for _, _, c in everything)
     all_rows = pd.concat([s.rows for s in sections], ignore_index=True)
     toc = " · ".join(f'<a href="#{html.escape(s.exp.name)}">{html.escape(s.exp.name)}</a>'
                      for s in sections)  # fmt: skip
@@ -262,7 +302,7 @@ def report_html(sections: Sequence[Section], missing: Sequence[Path] = ()) -> st
 <h1>Replication report</h1>
 <p>Tatsambon Fomena, Tahri, Chaumette, <i>Distance-Based and Orientation-Based Visual
 Servoing From Three Points</i>, IEEE T-RO 27(2), 2011; fomena-vs-replicator
-{html.escape(__version__)}. {len(all_rows)} runs; {passed} of {len(checked)} checked claims
+{html.escape(__version__)}. {len(all_rows)} runs; {passed} of {checked} checked claims
 pass.</p>
 {_missing_html(missing)}
 <p>{toc}</p>

@@ -1,0 +1,110 @@
+"""What a claim is checked on, and the verdict: every check states its bound (its
+criterion, from the fields the experiment file set) and what it measured.
+
+``Evidence`` holds one experiment's runs by key: the feature set ("sp") or, for a variant
+of the experiment, "<set>-<variant>" ("sp-exact_eMc"). A claim whose runs are missing is
+not checked (``passed`` None) and says which run it needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from replicate.claims import ClaimSpec
+
+if TYPE_CHECKING:
+    from replicate.analysis.load import Log
+    from replicate.experiments import Experiment
+
+Row = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim checked on one run: ``passed`` is None when it could not be checked."""
+
+    name: str
+    criterion: str
+    measured: str
+    passed: bool | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run's log and its row of figures (``metrics.analyze``)."""
+
+    log: Log
+    row: Row
+
+    @property
+    def servo(self) -> pd.DataFrame:
+        return self.log.frames.get("/servo", pd.DataFrame())
+
+    def series(self, columns: list[str]) -> np.ndarray:
+        """The /servo columns as floats (steps, columns)."""
+        return self.servo[columns].to_numpy(float)
+
+    @property
+    def commanded(self) -> pd.DataFrame:
+        """The /servo steps that commanded a velocity: all but the last message, which
+        carries the run's status and sends none (v = 0)."""
+        servo = self.servo
+        return servo[servo["status"].isna()] if "status" in servo else servo
+
+
+def run_key(features: str, variant: str | None = None) -> str:
+    return features if variant is None else f"{features}-{variant}"
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """One experiment and the runs its claims are checked on."""
+
+    exp: Experiment
+    runs: dict[str, Run]
+
+
+class Missing(Exception):
+    """A run or a channel that a check needs is not in the evidence."""
+
+
+@dataclass(frozen=True)
+class Check(ClaimSpec):
+    """A claim kind: its bounds (the fields), its criterion and its measurement."""
+
+    def criterion(self) -> str:
+        raise NotImplementedError
+
+    def measure(self, ev: Evidence, run: Run) -> tuple[str, bool]:
+        """What the run shows, and whether the claim holds."""
+        raise NotImplementedError
+
+    def other(self, ev: Evidence, features: str, variant: str | None = None) -> Run:
+        key = run_key(features, variant)
+        if key not in ev.runs:
+            raise Missing(f"needs the run {ev.exp.name}-{key}")
+        return ev.runs[key]
+
+
+def check(name: str, spec: Check, ev: Evidence, features: str) -> Claim:
+    """The claim ``name`` (its kind's ``spec``) checked on the run of ``features``."""
+    try:
+        with np.errstate(all="ignore"):
+            measured, passed = spec.measure(ev, spec.other(ev, features))
+    except Missing as exc:
+        return Claim(name, spec.criterion(), str(exc), None, spec.note)
+    return Claim(name, spec.criterion(), measured, bool(passed), spec.note)
+
+
+def check_all(ev: Evidence) -> list[tuple[str, Claim]]:
+    """(feature set, claim) for every claim of the experiment, in the file's order."""
+    return [
+        (features, check(name, spec, ev, features))
+        for features, specs in ev.exp.paper.claims.items()
+        for name, spec in specs.items()
+    ]

@@ -1,0 +1,179 @@
+"""The paper's claims as data: ``[paper.claims.<set>.<claim>]`` tables of an experiment file.
+
+Each claim is a registered kind (``CLAIMS``) whose dataclass fields are its bounds, with
+their ranges and defaults in the field (``bound``): the file states them before any run,
+and they are read and checked here with the rest of the file, strictly (an unknown claim or
+key, a bound out of range is one line and exit 2). The checks themselves, on the runs'
+logs, live with the analysis (``replicate.analysis.claims``), imported only when a claim is
+read.
+
+A claim may need runs beyond its own: another feature set of the same experiment
+(``needs_sets``) or a *variant* of the experiment (``VARIANTS``: the same file with one
+thing changed, such as the exact hand-eye calibration), run and logged beside the others.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import MISSING, dataclass, field, fields, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Self
+
+from replicate.config import ExperimentError, Table
+from replicate.registry import Registry
+
+if TYPE_CHECKING:
+    from replicate.experiments import Experiment
+
+MAX_CLAIMS = 64  # claims per feature set: a page of the paper, not a database
+MAX_NOTE = 600  # characters of a claim's note
+
+
+def bound(default: float, low: float, high: float, what: str) -> Any:
+    """A numeric bound of a claim: its default, its range [low, high] and what it bounds."""
+    return field(default=default, metadata={"low": low, "high": high, "what": what})
+
+
+def option(default: str, choices: tuple[str, ...], what: str) -> Any:
+    """A choice among names (a velocity component, a feature block)."""
+    return field(default=default, metadata={"choices": choices, "what": what})
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """A claim with its bounds. ``note`` (optional, in the file) says what a reader should
+    know beside the verdict: why a bound is a judgement, or why the claim fails here."""
+
+    note: str = field(default="", metadata={"text": True})
+    needs_sets: ClassVar[tuple[str, ...]] = ()  # other feature sets whose runs it compares
+    needs_variant: ClassVar[str | None] = None  # a variant of the experiment it compares with
+
+    @classmethod
+    def read(cls, t: Table) -> Self:
+        """The claim from its table: each field a bounded number (``bound``), or the note."""
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            default = f.default if f.default is not MISSING else ...
+            if f.metadata.get("text"):
+                values[f.name] = t.text(f.name, default, max_length=MAX_NOTE)
+            elif "choices" in f.metadata:
+                values[f.name] = t.choice(f.name, f.metadata["choices"], default)
+            elif isinstance(default, bool):
+                values[f.name] = t.flag(f.name, default)
+            elif isinstance(default, int) and "low" in f.metadata:
+                values[f.name] = t.count(
+                    f.name, default, minimum=int(f.metadata["low"]), maximum=int(f.metadata["high"])
+                )
+            else:
+                values[f.name] = t.number(f.name, f.metadata["low"], f.metadata["high"], default)
+        t.done()
+        return cls(**values)
+
+
+CLAIMS: Registry[type[ClaimSpec]] = Registry("claim")
+_HOME = "replicate.analysis.claims"
+for _name, _where in {
+    "converges": "outcome:Converges",
+    "other_minimum": "outcome:OtherMinimum",
+    "rotation_only": "outcome:RotationOnly",
+    "translates": "outcome:Translates",
+    "small_translation": "outcome:SmallTranslation",
+    "distances_constant": "series:DistancesConstant",
+    "exponential_decay": "series:ExponentialDecay",
+    "w_equals_lambda_xi": "series:WEqualsLambdaXi",
+    "oscillation": "series:Oscillation",
+    "features_vary": "series:FeaturesVary",
+    "low_velocity_noise": "series:LowVelocityNoise",
+    "smoother_velocities": "series:SmootherVelocities",
+    "crosses_cylinder": "paths:CrossesCylinder",
+    "camera_path": "paths:CameraPath",
+    "straighter_path": "paths:StraighterPath",
+    "straight_image_paths": "paths:StraightImagePaths",
+    "cond_at_start": "paths:CondAtStart",
+    "hand_eye_cause": "hand_eye:HandEyeCause",
+    "larger_domain": "domain:LargerDomain",
+}.items():
+    CLAIMS.add(_name, f"{_HOME}.{_where}")
+
+
+def exact_hand_eye(exp: Experiment) -> Experiment:
+    """The experiment with the controller believing the true camera mounting."""
+    config = exp.platform_config
+    if not hasattr(config, "believed_eMc"):
+        raise ExperimentError(f"{exp.name}: the exact_eMc variant needs a robot experiment")
+    return replace(exp, platform_config=replace(config, believed_eMc=config.true_eMc))
+
+
+VARIANTS: dict[str, Callable[[Experiment], Experiment]] = {"exact_eMc": exact_hand_eye}
+"""Variants of an experiment that claims compare with, by name (log: <name>-<set>-<variant>)."""
+
+
+def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpec]]:
+    """``[paper.claims]``: per feature set of the file, its claims by name, each read by
+    its kind (``CLAIMS``)."""
+    claims: dict[str, dict[str, ClaimSpec]] = {}
+    for features in sorted(t.data):
+        if features not in sets:
+            raise ExperimentError(
+                f"{t.where}.{features}: not a feature set of this experiment; use one of "
+                f"{', '.join(sets)}"
+            )
+        per_set = t.table(features)
+        if len(per_set.data) > MAX_CLAIMS:
+            raise ExperimentError(f"{per_set.where}: more than {MAX_CLAIMS} claims")
+        claims[features] = {}
+        for name in list(per_set.data):
+            if name not in CLAIMS:
+                raise ExperimentError(
+                    f"{per_set.where}: unknown claim {name[:40]!r}; choose one of "
+                    f"{', '.join(CLAIMS.names())}"
+                )
+            kind = CLAIMS[name]
+            spec = kind.read(per_set.table(name))
+            for other in kind.needs_sets:
+                if other not in sets:
+                    raise ExperimentError(
+                        f"{per_set.where}.{name}: compares with s_{other}, which this "
+                        f"experiment does not run; add {other!r} to features"
+                    )
+            claims[features][name] = spec
+        per_set.done()
+    t.done()
+    return claims
+
+
+def variant_runs(claims: dict[str, dict[str, ClaimSpec]]) -> list[tuple[str, str]]:
+    """(feature set, variant) of every variant run the claims need, in order, once each."""
+    runs = [
+        (features, spec.needs_variant)
+        for features, specs in claims.items()
+        for spec in specs.values()
+        if spec.needs_variant is not None
+    ]
+    return list(dict.fromkeys(runs))
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run an experiment's report needs: a feature set, of the experiment or of one of
+    its variants, and the log it goes to."""
+
+    exp: Experiment
+    features: str
+    variant: str | None
+    path: Path
+
+    @property
+    def key(self) -> str:
+        """Its key among the experiment's runs: the set, or "<set>-<variant>"."""
+        return self.features if self.variant is None else f"{self.features}-{self.variant}"
+
+
+def planned_runs(exp: Experiment, folder: Path) -> list[PlannedRun]:
+    """Every run of ``exp`` (folder/<name>-<set>.mcap, as ``replicate run`` writes them),
+    then the variant runs its claims compare with (folder/<name>-<set>-<variant>.mcap)."""
+    runs = [PlannedRun(exp, f, None, folder / f"{exp.name}-{f}.mcap") for f in exp.features]
+    for features, variant in variant_runs(exp.paper.claims):
+        path = folder / f"{exp.name}-{features}-{variant}.mcap"
+        runs.append(PlannedRun(VARIANTS[variant](exp), features, variant, path))
+    return runs
