@@ -112,7 +112,7 @@ def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpe
     """``[paper.claims]``: per feature set of the file, its claims by name, each read by
     its kind (``CLAIMS``)."""
     claims: dict[str, dict[str, ClaimSpec]] = {}
-    for features in sorted(t.data):
+    for features in list(t.data):
         if features not in sets:
             raise ExperimentError(
                 f"{t.where}.{features}: not a feature set of this experiment; use one of "
