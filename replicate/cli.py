@@ -33,9 +33,15 @@ from replicate.parallel import Job, run_jobs
 from replicate.platforms import PLATFORMS
 from replicate.renderers import RENDERERS
 from replicate.screen import summary_lines
+from replicate.servo import RunSummary
+from replicate.status import Status
 
 EXIT_USAGE = 2
-COMMAND_MODULES: tuple[str, ...] = ("replicate.analysis.cli", "replicate.sweep_cli")
+COMMAND_MODULES: tuple[str, ...] = (
+    "replicate.analysis.cli",
+    "replicate.sweep_cli",
+    "replicate.study_cli",
+)
 
 
 def cmd_list(_: argparse.Namespace) -> int:
@@ -129,12 +135,43 @@ def cmd_run(args: argparse.Namespace) -> int:
             results = run_jobs(jobs, args.workers, interrupts, not args.quiet)
         else:  # one process serves the port: the runs one after the other
             results = run_live(jobs, args.live, interrupts, not args.quiet)
+        pending = {id(exp): len(exp_runs) for exp, exp_runs in _by_experiment(jobs)}
+        finished: dict[int, list[tuple[Job, RunSummary]]] = {}
         for job, summary in results:
-            print("\n".join(summary_lines(job.exp.name, job.features, summary)))
-            print(f"  log               {job.log}")
+            done = finished.setdefault(id(job.exp), [])
+            done.append((job, summary))
+            if len(done) == pending[id(job.exp)]:  # its claims may compare its sets
+                _print_runs(job.exp, done, interrupts.received is None)
         if interrupts.received is not None:  # the shell's convention: 128 + signal
             return 128 + interrupts.received.value
     return 0
+
+
+def _by_experiment(jobs: list[Job]) -> list[tuple[Experiment, list[Job]]]:
+    groups: dict[int, tuple[Experiment, list[Job]]] = {}
+    for job in jobs:
+        groups.setdefault(id(job.exp), (job.exp, []))[1].append(job)
+    return list(groups.values())
+
+
+def _print_runs(exp: Experiment, done: list[tuple[Job, RunSummary]], claims: bool) -> None:
+    """Each run's summary and log, then the verdicts of the paper's claims on it (not for
+    an interrupted run, whose log is not a result)."""
+    complete = {job.features: job.log for job, s in done if s.status != Status.INTERRUPTED}
+    verdicts = []
+    if claims and complete and exp.paper.claims:
+        from replicate.analysis.verdicts import run_claims
+
+        verdicts = run_claims(exp, complete)
+    order = {features: i for i, features in enumerate(exp.features)}
+    for job, summary in sorted(done, key=lambda pair: order.get(pair[0].features, 0)):
+        print("\n".join(summary_lines(job.exp.name, job.features, summary)))
+        print(f"  log               {job.log}")
+        if verdicts:
+            from replicate.analysis.verdicts import claim_lines
+
+            for line in claim_lines(exp, verdicts, job.features):
+                print(line)
 
 
 def workers(text: str) -> int:

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
+    from replicate.analysis.claims.base import Claim
     from replicate.analysis.load import Log
     from replicate.experiments import Experiment
 
@@ -174,7 +175,20 @@ def _report(
     if missing:
         line = report.missing_line(missing, expected, folder)
         print(f"replicate: warning: {line}", file=sys.stderr)
-    return 0
+    return _tally(report.all_claims(sections), args.strict)
+
+
+def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
+    """ "N of M claims pass" and each failing claim on one line; with --strict, exit 1 when
+    one fails."""
+    from replicate.analysis.verdicts import tally
+
+    passed, checked = tally(c for _, _, c in claims)
+    print(f"{passed} of {checked} claims pass")
+    for name, features, c in claims:
+        if c.passed is False:
+            print(f"  {name} s_{features}: {c.line()}")
+    return 1 if strict and passed < checked else 0
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -303,5 +317,9 @@ def _report_parser(subparsers: argparse._SubParsersAction) -> None:
         "identical to a sequential run's",
     )  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or phase lines")
+    p.add_argument(
+        "--strict", action="store_true",
+        help="exit 1 when a claim fails (for CI); the page is written either way",
+    )  # fmt: skip
     _limit(p)
     p.set_defaults(func=cmd_report)

@@ -29,6 +29,7 @@ from replicate.analysis.claims.base import Claim, Evidence, Run, check_all
 from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
 from replicate.analysis.scan import MAX_CHUNK_BYTES
+from replicate.analysis.verdicts import tally
 from replicate.claims import PlannedRun, planned_runs
 from replicate.cli import Interrupts
 from replicate.errors import UsageError
@@ -212,8 +213,9 @@ def run_experiments(
 
 
 def _png(section: Section) -> str:
+    """The section's runs side by side, a PNG at ``plots.DPI`` (150 dpi), base64."""
     buffer = io.BytesIO()
-    plots.comparison(section.logs).savefig(buffer, format="png", dpi=72)
+    plots.comparison(section.logs).savefig(buffer, format="png", dpi=plots.DPI)
     return base64.b64encode(buffer.getvalue()).decode()
 
 
@@ -279,12 +281,6 @@ def _missing_html(missing: Sequence[PlannedRun]) -> str:
 def all_claims(sections: Sequence[Section]) -> list[tuple[str, str, Claim]]:
     """(experiment, feature set, claim) of every section."""
     return [(s.exp.name, f, c) for s in sections for f, c in s.claims]
-
-
-def tally(claims: Iterable[Claim]) -> tuple[int, int]:
-    """How many claims pass, of how many checked."""
-    checked = [c for c in claims if c.passed is not None]
-    return sum(bool(c.passed) for c in checked), len(checked)
 
 
 def report_html(sections: Sequence[Section], missing: Sequence[PlannedRun] = ()) -> str:

@@ -33,6 +33,14 @@ class Claim:
     passed: bool | None
     note: str = ""
 
+    @property
+    def verdict(self) -> str:
+        return {True: "PASS", False: "FAIL", None: "n/a"}[self.passed]
+
+    def line(self) -> str:
+        """The claim on one line: verdict, name, what was measured, against what."""
+        return f"{self.verdict:4s} {self.name}: {self.measured} (bound: {self.criterion})"
+
 
 @dataclass(frozen=True)
 class Run:

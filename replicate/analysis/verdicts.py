@@ -1,0 +1,42 @@
+"""The paper's claims on the terminal: under each run's summary (``replicate run``) and
+as the report's tally (``replicate report``: "N of M claims pass", the failing ones)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+from replicate.analysis.claims.base import Claim, Evidence, Run, check_all
+from replicate.analysis.load import load_logs
+from replicate.analysis.metrics import analyze
+from replicate.experiments import Experiment
+
+
+def run_claims(exp: Experiment, logs: Mapping[str, Path]) -> list[tuple[str, Claim]]:
+    """(feature set, claim) of the claims on the runs logged in ``logs`` (feature set ->
+    log): a claim that compares with a run not among them is not checked and says so."""
+    loaded = load_logs(logs.values())
+    runs = {features: Run(log, analyze(log)) for features, log in zip(logs, loaded, strict=True)}
+    ev = Evidence(exp, runs)
+    return [(features, claim) for features, claim in check_all(ev) if features in logs]
+
+
+def claim_lines(exp: Experiment, claims: Iterable[tuple[str, Claim]], features: str) -> list[str]:
+    """The lines under a run's summary: the tally of its set's claims, then each claim."""
+    mine = [claim for f, claim in claims if f == features]
+    if not mine:
+        return []
+    passed, checked = tally(mine)
+    lines = [f"  paper's claims    {passed} of {checked} pass ({exp.paper.figure})"]
+    for claim in mine:
+        text = claim.line()
+        if claim.passed is None and "needs the run" in claim.measured:
+            text += f"; `replicate report {exp.source or exp.name}` runs it"
+        lines.append(f"    {text}")
+    return lines
+
+
+def tally(claims: Iterable[Claim]) -> tuple[int, int]:
+    """How many claims pass, of how many could be checked."""
+    checked = [c for c in claims if c.passed is not None]
+    return sum(bool(c.passed) for c in checked), len(checked)
