@@ -278,13 +278,13 @@ HYPOTHESES: list[tuple[str, Callable[[], tuple[float, float]]]] = [
     ("as shipped (2-norm, current L_v, first step)", as_shipped),
     ("s_t = 1/d_ij", inverse_distances),
     ("s_t = d_ij^2", squared_distances),
-    ("rows times |P_i||P_j|", rows_times_ranges),
+    ("rows times the ranges R_i R_j", rows_times_ranges),
     ("Frobenius-norm condition number", frobenius_norm),
     ("1-norm condition number", one_norm),
     ("inf-norm condition number", inf_norm),
     ("the full 6x6 Lhat", full_matrix),
-    ("A7 error on Z only: |(X, Y, a Z)|", depth_error_on_z_only),
-    ("a Z in place of |P|", depth_z_for_range),
+    ("A7 error on Z only: the range of (X, Y, a Z)", depth_error_on_z_only),
+    ("a Z in place of the range", depth_z_for_range),
     ("desired matrix L*", desired_matrix),
     ("mean matrix (L + L*)/2", mean_matrix),
     ("at step k = 5", at_step),
@@ -363,7 +363,7 @@ def run_sign(exp: Experiment, sign: float) -> Run:
 # 3. The scene height, 4. velocity saturation
 
 
-def pp_outcome(exp: Experiment, features: str = "pp") -> tuple[str, int]:
+def pp_outcome(exp: Experiment, features: str = "pp") -> tuple[str, int]:  # s_pp by default
     """The batch simulator's status and steps for one run of ``exp``."""
     result = simulate(exp, features, exp.cdMc.M[None])
     return result.statuses[0], int(result.steps[0])
@@ -439,11 +439,13 @@ def table_sign() -> None:
 
 
 def table_height() -> None:
-    print("\n## 3. s_pp with the points at height z in the target frame\n")
-    print("| z (m) | A2 s_pp | A6 s_pp |")
-    print("|---|---|---|")
+    print("\n## 3. s_pp (and s_sp) with the points at height z in the target frame\n")
+    print("| z (m) | A2 s_pp | A6 s_pp | A2 s_sp | A6 s_sp |")
+    print("|---|---|---|---|---|")
     for z in HEIGHTS:
-        cells = [pp_outcome(at_height(resolve(n), z)) for n in ("A2", "A6")]
+        cells = [
+            pp_outcome(at_height(resolve(n), z), f) for f in ("pp", "sp") for n in ("A2", "A6")
+        ]
         print(f"| {z:.2f} | " + " | ".join(f"{s} ({k})" for s, k in cells) + " |")
 
 
