@@ -417,8 +417,10 @@ def table_cond() -> None:
         a6, a7 = h()
         print(f"| {label} | {a6:.1f} | {a7:.1f} |")
     k = first_below(70.0)
-    c6, c7 = conds_along_run(resolve("A6"), k)[k], conds_along_run(resolve("A7"), k)[k]
-    print(f"\nA6 drops below 70 at step k = {k} ({c6:.1f}), when A7 is at {c7:.1f}.")
+    c6, c7 = conds_along_run(resolve("A6"), k), conds_along_run(resolve("A7"), k)
+    print(f"\nA6 drops below 70 at step k = {k} ({c6[k]:.1f}), when A7 is at {c7[k]:.1f}.")
+    print("Steps 0..k, A6: " + ", ".join(f"{c:.1f}" for c in c6))
+    print("Steps 0..k, A7: " + ", ".join(f"{c:.1f}" for c in c7))
     print(
         f"A6/A7's initial optical centre is {cylinder_distance(resolve('A6')):+.3f} m from the "
         "cylinder of singularities (radial distance to the axis less r)."
