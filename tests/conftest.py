@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from replicate.claims import VARIANTS
 from replicate.experiments import resolve
 from replicate.geometry import exp_twist, inverse, transform_points
 from replicate.runner import run
@@ -31,14 +32,19 @@ def moved(P_c: np.ndarray, twist: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def shipped_runs(tmp_path_factory: pytest.TempPathFactory):
-    """Run each shipped simulation once per session: {(name, features): (summary, log)}."""
+    """Run each shipped experiment once per session, or a variant of it that its claims
+    compare with (``replicate.claims.VARIANTS``): (summary, log), logged as the report
+    files them (<name>-<features>[-<variant>].mcap)."""
     out = tmp_path_factory.mktemp("runs")
-    cache: dict[tuple[str, str], tuple] = {}
+    cache: dict[tuple[str, str, str | None], tuple] = {}
 
-    def get(name: str, features: str):
-        if (name, features) not in cache:
-            log = Path(out) / f"{name}-{features}.mcap"
-            cache[name, features] = (run(resolve(name), features, log), log)
-        return cache[name, features]
+    def get(name: str, features: str, variant: str | None = None):
+        if (name, features, variant) not in cache:
+            exp = resolve(name)
+            stem = f"{name}-{features}" if variant is None else f"{name}-{features}-{variant}"
+            log = Path(out) / f"{stem}.mcap"
+            exp = exp if variant is None else VARIANTS[variant](exp)
+            cache[name, features, variant] = (run(exp, features, log), log)
+        return cache[name, features, variant]
 
     return get

@@ -65,17 +65,14 @@ def test_robot_experiment_converges_with_tiny_renderer(tmp_path, name):
     assert summary.final_rotation_deg < 0.1
 
 
-def test_hand_eye_error_causes_small_translational_velocities(shipped_runs, tmp_path):
+def test_hand_eye_error_causes_small_translational_velocities(shipped_runs):
     """B1 is a pure rotation: s_sp commands v = 0 but for the calibration error and the
     rendering's centroid noise (about 0.04 px RMS, white from frame to frame, amplified by
     L_v^-1). Averaged over 0.4 s (10 periods) the noise goes and the calibration error's
     smooth contribution stays (with 4x supersampling the raw peaks differ 5x too)."""
     _, log = shipped_runs("B1", "sp")
-    exp = resolve("B1")
-    config = exp.platform_config
-    exact = replace(exp, platform_config=replace(config, believed_eMc=config.true_eMc))
-    exact_log = tmp_path / "B1-exact.mcap"
-    assert run(exact, "sp", exact_log).status == "converged"
+    summary, exact_log = shipped_runs("B1", "sp", "exact_eMc")
+    assert summary.status == "converged"
     for window in (1, 10):
         print(
             f"B1 max |v| over {window} step(s): "

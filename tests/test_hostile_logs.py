@@ -27,6 +27,7 @@ from helpers import assert_usage_error, replicate
 from synthetic import CAMERA, perspective, rewritten, synthetic_log
 
 from replicate.analysis import LogError, analyze, load_log, table
+from replicate.analysis.claims.outcome import Converges
 from replicate.analysis.load import read_metadata
 from replicate.analysis.report import Section, report_html
 from replicate.analysis.scan import MAX_CHUNK_BYTES
@@ -482,11 +483,12 @@ def test_report_html_escapes_everything(tmp_path):
     logs = [load_log(log_path)]
     a2 = resolve("A2")
     paper = replace(a2.paper, section=script, figure=script, reports=script,
-                    claims={script: ["converges", script]})  # fmt: skip
+                    claims={script: {"converges": Converges(note=script)}})  # fmt: skip
     exp = replace(a2, name="S", title=script, paper=paper)
     page = report_html([Section(exp, logs, table(logs))])
     assert "<script" not in page and "<blink>" not in page
-    assert page.count(f"s_{html_escaped(script)}") == 4  # both claims, in both tables
+    assert page.count(f"s_{html_escaped(script)}") == 2  # the claim, in both tables
+    assert page.count(f'<td class="note">{html_escaped(script)}</td>') == 2
     assert html_escaped(script) in page.split("<h2>All runs</h2>")[1].split("</table>")[0]
 
 

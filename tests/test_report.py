@@ -22,9 +22,11 @@ from helpers import replicate
 from synthetic import CAMERA, perspective, synthetic_log, unit_vectors
 
 from replicate.analysis import load_logs, plots, table
-from replicate.analysis.claims import CHECKS, STRAIGHT_REL, check
+from replicate.analysis.claims.base import Evidence, Run, check
+from replicate.analysis.claims.outcome import Converges, OtherMinimum
 from replicate.analysis.load import read_messages
 from replicate.analysis.report import Section, report_html
+from replicate.claims import CLAIMS, planned_runs
 from replicate.cli import main
 from replicate.experiments import EXPERIMENTS_DIR, available, load, resolve
 from replicate.log import RunDescription
@@ -35,7 +37,11 @@ EXPERIMENTS = [load(p) for p in available()]
 @pytest.fixture(scope="session")
 def all_logs(shipped_runs) -> Path:
     """The folder holding <name>-<features>.mcap of every shipped experiment's runs."""
-    folders = {shipped_runs(exp.name, f)[1].parent for exp in EXPERIMENTS for f in exp.features}
+    folders = {
+        shipped_runs(exp.name, run.features, run.variant)[1].parent
+        for exp in EXPERIMENTS
+        for run in planned_runs(exp, Path())
+    }
     assert len(folders) == 1
     return folders.pop()
 
@@ -121,7 +127,7 @@ def test_report_of_a_nine_feature_and_a_seven_joint_log(tmp_path):
         synthetic_log(tmp_path / "S-pp.mcap", panda, perspective, (0.3, 0, 0), cond_Lv=True),
     ])  # fmt: skip
     a2 = resolve("A2")
-    claims = {"us": ["converges"], "pp": ["other_minimum"]}
+    claims = {"us": {"converges": Converges()}, "pp": {"other_minimum": OtherMinimum()}}
     exp = replace(a2, name="S", title="synthetic", paper=replace(a2.paper, claims=claims))
     page = report_html([Section(exp, logs, table(logs))])
     body = sections(page)["S"]
@@ -129,7 +135,7 @@ def test_report_of_a_nine_feature_and_a_seven_joint_log(tmp_path):
                      body)  # fmt: skip
     assert re.search(r"<td>S</td>\s*<td>pp</td>\s*<td>perspective</td>\s*"
                      r"<td>other_minimum</td>", body)  # fmt: skip
-    assert re.findall(r'<td class="(\w+)">', body) == ["pass", "pass"]
+    assert re.findall(r'<td class="(pass|fail|none)">', body) == ["pass", "pass"]
     (figure,) = decoded_pngs(body)
     assert figure.shape[1] >= 800 and figure.std() > 0.05
 
@@ -279,7 +285,7 @@ def row(**changes) -> dict:
     base = {
         "outcome": "converged", "final_translation_mm": 0.5, "final_rotation_deg": 0.05,
         "final_e": 1e-7, "max_v_m_s": 1e-3, "image_deviation_px": 3.0,
-        "image_deviation_rel": STRAIGHT_REL,
+        "image_deviation_rel": 0.05,
     }  # fmt: skip
     return base | changes
 
@@ -304,12 +310,18 @@ def row(**changes) -> dict:
     ],
 )
 def test_claim_bounds(name, changes, passed):
-    claim = check(name, row(**changes))
-    assert claim.passed is passed and claim.criterion == CHECKS[name][0]
+    """The row-based claims at their default bounds, on either side of them."""
+    spec = CLAIMS[name]()
+    ev = Evidence(resolve("A1"), {"sp": Run(None, row(**changes))})
+    claim = check(name, spec, ev, "sp")
+    assert claim.passed is passed and claim.criterion == spec.criterion()
 
 
-def test_a_claim_without_a_check_is_not_checked():
-    assert check("looks_nice", row()).passed is None
+def test_a_claim_without_its_run_is_not_checked():
+    spec = CLAIMS["straighter_path"]()
+    ev = Evidence(resolve("A5"), {"sp": Run(None, row(path_ratio=1.0))})
+    claim = check("straighter_path", spec, ev, "sp")
+    assert claim.passed is None and "needs the run A5-pp" in claim.measured
 
 
 @pytest.mark.parametrize("args", [["--help"], ["analyze", "--help"], ["plot", "--help"],
