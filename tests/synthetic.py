@@ -1,7 +1,7 @@
 """Logs made up for the analysis tests, independent of the feature sets, robots and servo
 loop: a few steps of a run written through ``replicate.log.Recorder`` with any
-``RunDescription``, and an older log made from any log by dropping the metadata keys that
-older versions did not write."""
+``RunDescription`` (camera images too, as a robot run logs them), and an older log made
+from any log by dropping the metadata keys that older versions did not write."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from replicate import foxglove
 from replicate.cameras import CameraModel
 from replicate.geometry import Array, inverse, pose, transform_points
 from replicate.log import CAMERA_POSE_SCHEMA, POINTS_SCHEMA, SERVO_SCHEMA, Recorder, RunDescription
@@ -43,18 +44,23 @@ def synthetic_log(
     end: Iterable[float] = (0.0, 0.0, 0.0),
     steps: int = 12,
     cond_Lv: bool = False,
+    images: tuple[str, ...] = (),
+    name: str = "S",
 ) -> Path:
-    """A run of ``steps`` control steps: the camera goes in a straight line, turning, from
-    (0.05, -0.03, -0.2) m in the desired camera frame to ``end``; s = value(p_s) and
-    status ``converged`` on the last /servo message (wherever ``end`` is, as older logs
-    wrote it); /joints where the description names joints, cond(L_v) where asked."""
+    """A run of ``steps`` control steps of the experiment ``name``: the camera goes in a
+    straight line, turning, from (0.05, -0.03, -0.2) m in the desired camera frame to
+    ``end``; s = value(p_s) and status ``converged`` on the last /servo message (wherever
+    ``end`` is, as older logs wrote it); /joints where the description names joints,
+    cond(L_v) where asked, and on each of ``images`` ("/image": every step,
+    "/desired_image": step 0) a grey image of the camera's size, a black dot at each
+    point's pixel (the desired pixels on /desired_image)."""
     camera = CameraModel(**{k: v for k, v in description.camera.items() if k != "model"})
     P_star = DESIRED[: description.n_points]
     s_star = value(P_star / np.linalg.norm(P_star, axis=1, keepdims=True))
     dt, n_joints = 0.1, len(description.joint_names)
     translations = np.linspace([0.05, -0.03, -0.2], list(end), steps)
     rotations = np.linspace([0.0, 0.0, 0.3], [0.0, 0.0, 0.0], steps)
-    experiment = {"name": "S", "title": "synthetic", "camera": asdict(camera)}
+    experiment = {"name": name, "title": "synthetic", "camera": asdict(camera)}
     with Recorder(path, json.dumps(experiment), description) as rec:
         for k, (translation, theta_u) in enumerate(zip(translations, rotations, strict=True)):
             t, last = k * dt, k == steps - 1
@@ -76,6 +82,11 @@ def synthetic_log(
                 "t": t, "k": k, "pixels": camera.project(P_c).tolist(), "p_s": p_s.tolist(),
                 "held": [],
             }, POINTS_SCHEMA)  # fmt: skip
+            for topic in images:
+                if topic == "/image" or k == 0:
+                    image = dots(camera, P_star if topic == "/desired_image" else P_c)
+                    payload = foxglove.compressed_image(t, "camera", image)
+                    rec.write(topic, t, payload, foxglove.COMPRESSED_IMAGE)
             if n_joints:
                 q = np.linspace(-0.5, 0.5, n_joints) + 0.01 * k
                 rec.write("/joints", t, {
@@ -83,6 +94,14 @@ def synthetic_log(
                     "dq_measured": [0.1] * n_joints,
                 }, JOINTS_SCHEMA)  # fmt: skip
     return path
+
+
+def dots(camera: CameraModel, P_c: Array) -> Array:
+    """A light grey image of the camera's size, a black dot (3 px) where each point is."""
+    image = np.full((camera.height, camera.width), 230, np.uint8)
+    for u, v in np.rint(camera.project(P_c)).astype(int):
+        image[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] = 0
+    return image
 
 
 Edit = Callable[[str, dict], dict]

@@ -13,7 +13,8 @@ names; docs/log-format.md lists the fields they come from):
   rad/s) for each joint name;
 - ``/tf``: t, and for each child frame ``<child>_tx _ty _tz`` (m) ``_qx _qy _qz _qw``;
 - ``/camera_calibration``: t, width, height, fx fy cx cy (px), distortion_model;
-- ``/image``: t, frame_id, format, bytes (the size of the encoded image; pixels not decoded);
+- ``/image`` and ``/desired_image``: t, frame_id, format, bytes (the size of the encoded
+  image; pixels not decoded: ``replicate.analysis.plots.camera_images`` reads them);
 - any other channel, and any field a later version adds to these: its JSON flattened,
   nested keys joined by ``_``, list items numbered (at most ``MAX_COLUMNS`` columns).
 
@@ -303,6 +304,7 @@ FLATTENERS: dict[str, Callable[[Row, RunDescription], Row]] = {
     "/tf": _tf,
     "/camera_calibration": _camera_calibration,
     "/image": _image,
+    "/desired_image": _image,
 }
 
 

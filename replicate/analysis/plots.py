@@ -1,9 +1,18 @@
-"""Figures in the paper's style (Figs. 5-15): image trajectories of the points over the
-desired image, errors and camera velocities against time, the camera's 3D trajectory with
-the cylinder of singularities, cond(L_v) against time; and one figure that sets several
-runs of an experiment side by side (s_sp beside s_pp, as Figs. 5-9 compare them). Points,
+"""Figures in the paper's style (Figs. 5-15): for a robot run the desired and the initial
+camera images (Figs. 11-15 (a) and (b), the fish-eye image for a unified camera) with the
+detected dots, their desired positions and their image trajectories drawn on them; image
+trajectories of the points over the desired image, errors and camera velocities against
+time, the camera's 3D trajectory with the cylinder of singularities, cond(L_v) against
+time; and one figure that sets several runs of an experiment side by side (s_sp beside
+s_pp, as Figs. 5-9 compare them), the runs' time series on shared y-scales and, for runs
+of the same scene, their camera paths in one 3D plot (Figs. 5a, 7a, 8a, 9c). Points,
 features, their labels and the camera are the run's description (``Log.description``); a
-panel a run has nothing for (cond(L_v) of a set without an L_v block) is left out.
+panel a run has nothing for (cond(L_v) of a set without an L_v block, the camera images
+of a free-camera run or of an older log) is left out, never drawn empty.
+
+A time series whose peak is more than ``SPIKE`` times its level elsewhere (a spike, as
+s_pp's velocity where it crosses the cylinder, or a fast first transient) is drawn on a
+symlog axis, linear up to that level and logarithmic beyond, as its title says.
 
 Matplotlib's object API only (``Figure``, no pyplot state), so any backend-free process
 can render them; ``save`` writes PNG, SVG or PDF.
@@ -18,12 +27,16 @@ Through P0, P1, P2 with a = P1 - P0, b = P2 - P0, n = a x b, the circle's centre
 
 from __future__ import annotations
 
+import base64
+import binascii
 import math
 import textwrap
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
@@ -31,15 +44,26 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from replicate.analysis.frames import POSE, POSITION, of_point
+from replicate.analysis.frames import POSE, POSITION, decoded, of_point
 from replicate.analysis.load import Log
 from replicate.analysis.metrics import image_paths
-from replicate.analysis.scan import LogError
+from replicate.analysis.scan import LogError, Scan
 from replicate.cameras import CameraModel
 from replicate.geometry import Array, pose, rotation, transform_points
 
 MIN_SPAN = 1e-3  # velocity axes span at least +-1e-3 (m/s, rad/s)
 LEGEND_ROWS = 4  # error labels per legend column
+SPIKE = 5.0
+"""A panel's peak this many times its level elsewhere (``_levels``) is a spike: symlog."""
+SPIKE_WIDTH = 0.01
+"""Where a spike is (``_levels``): the samples within this fraction of a run (at least 2)
+on either side of its peak."""
+DPI = 150
+"""The resolution figures are written at (``save``, the report's PNGs)."""
+CURVE = "curve"
+"""The gid of the lines a time-series panel's y-scale is fitted to (``_scale``)."""
+IMAGES = {"/desired_image": "(a) desired image", "/image": "(b) initial image"}
+"""The camera images a robot run logs, the first message of each, and their panels."""
 
 
 def circumcircle(P: Array) -> tuple[Array, float, Array]:
@@ -96,6 +120,90 @@ def _title(log: Log) -> str:
     return plain(f"{log.name} s_{log.features}: {log.outcome}")
 
 
+@lru_cache(maxsize=16)
+def _first_images(path: str, _mtime_ns: int, topics: tuple[str, ...]) -> dict[str, Array]:
+    """The first image of each of ``topics`` in the log at ``path``, decoded to grey, by a
+    scan that stops once it has them all (they are logged at step 0); a message whose data
+    is not an image is left out, and so are the images after a damaged chunk or a chunk
+    above the scan's default bound."""
+    found: dict[str, Array] = {}
+    try:
+        for batch in Scan(Path(path)).chunks():  # the images are in its first chunks
+            for topic, _, data in batch:
+                if topic in topics and topic not in found:
+                    image = _decoded_image(decoded(data).get("data"))
+                    if image is not None:
+                        found[topic] = image
+            if found.keys() == set(topics):
+                break
+    except (OSError, ValueError):  # LogError, a Foreign message: no image to show
+        pass
+    return found
+
+
+def _decoded_image(data: object) -> Array | None:
+    if not isinstance(data, str):
+        return None
+    try:
+        raw = np.frombuffer(base64.b64decode(data, validate=True), np.uint8)
+    except (binascii.Error, ValueError):
+        return None
+    image = cv2.imdecode(raw, cv2.IMREAD_GRAYSCALE) if raw.size else None
+    return image if image is not None and image.size else None
+
+
+def camera_images(log: Log) -> dict[str, Array]:
+    """The camera images of ``IMAGES`` that the run logged: topic -> the first image on it
+    (grey, (height, width) uint8), read from the log's file; none for a free-camera run,
+    the desired one missing from a log older than /desired_image."""
+    topics = tuple(t for t in IMAGES if len(log.frames.get(t, ())))
+    if not topics:
+        return {}
+    try:
+        mtime = log.path.stat().st_mtime_ns
+    except OSError:
+        return {}
+    return _first_images(str(log.path), mtime, topics)
+
+
+def _has_image(topic: str) -> Callable[[Log], bool]:
+    return lambda log: topic in camera_images(log)
+
+
+def _draw_camera_image(ax: Axes, log: Log, topic: str, legend: bool) -> None:
+    """The camera image logged on ``topic`` with, drawn on it, each point's image
+    trajectory, the dot detected in the initial image and the desired position (the
+    projection of P*_i through the logged camera model, the fish-eye's for B5)."""
+    image = camera_images(log)[topic]
+    height, width = image.shape
+    ax.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="antialiased")
+    desired = camera_model(log).project(desired_points(log))
+    for i, m in enumerate(image_paths(log.frames["/points"], log.description.n_points)):
+        ax.plot(m[:, 0], m[:, 1], color=f"C{i}", lw=1.0, label=f"point {i}")
+        ax.plot(*m[0], "o", mfc="none", mec=f"C{i}", ms=9, mew=1.2)
+        ax.plot(*desired[i], "*", mfc="none", mec=f"C{i}", ms=13, mew=1.2)
+    if legend:
+        handles, _ = ax.get_legend_handles_labels()
+        handles += [
+            Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label="detected, initial"),
+            Line2D([], [], ls="none", marker="*", mfc="none", mec="k", ms=10, label="desired"),
+        ]
+        ax.legend(handles=handles, fontsize=7, loc="best", framealpha=0.8)
+    ax.set(xlim=(-0.5, width - 0.5), ylim=(height - 0.5, -0.5), xlabel="u (px)",
+           ylabel="v (px)", title=f"{IMAGES[topic]}, {log.camera}")  # fmt: skip
+
+
+def draw_desired_image(ax: Axes, log: Log) -> None:
+    """Panel (a) of Figs. 11-15: the image from the desired pose (/desired_image), with
+    what panel (b)'s legend names."""
+    _draw_camera_image(ax, log, "/desired_image", legend=False)
+
+
+def draw_initial_image(ax: Axes, log: Log) -> None:
+    """Panel (b) of Figs. 11-15: the first image of the run (/image)."""
+    _draw_camera_image(ax, log, "/image", legend=True)
+
+
 def draw_image(ax: Axes, log: Log) -> None:
     """Each point's pixel path, its initial pixel and its desired one: the projection of
     P*_i through the logged camera model."""
@@ -125,21 +233,19 @@ def draw_errors(ax: Axes, log: Log) -> None:
     """Each feature's error, labelled as the feature set labels it."""
     servo, labels = log.frames["/servo"], log.description.labels
     for column, label in zip(log.feature_columns("e"), labels, strict=True):
-        ax.plot(servo["t"], servo[column], label=plain(label))
+        ax.plot(servo["t"], servo[column], label=plain(label), gid=CURVE)
     ax.axhline(0, color="0.6", lw=0.6)
     ax.set(xlabel="t (s)", ylabel="e = s − s*", title="errors")
     ax.legend(fontsize=8, ncol=math.ceil(len(labels) / LEGEND_ROWS))
 
 
 def _velocity(ax: Axes, log: Log, columns: tuple[str, ...], symbol: str, unit: str) -> None:
-    """Three velocity components; the axis spans at least +-MIN_SPAN so that a velocity
-    that is numerically zero draws as zero, and the panel states the largest norm."""
+    """Three velocity components, and the largest norm stated in the panel (the axis spans
+    at least +-MIN_SPAN, ``SCALES``, so that a velocity numerically zero draws as zero)."""
     servo = log.frames["/servo"]
     for c in columns:
-        ax.plot(servo["t"], servo[c], label=f"${symbol}_{c[1]}$")
+        ax.plot(servo["t"], servo[c], label=f"${symbol}_{c[1]}$", gid=CURVE)
     largest = peak(np.linalg.norm(servo[list(columns)].to_numpy(float), axis=1))
-    low, high = ax.get_ylim()
-    ax.set_ylim(min(low, -MIN_SPAN), max(high, MIN_SPAN))
     ax.text(
         0.02,
         0.04,
@@ -167,10 +273,77 @@ def has_cond(log: Log) -> bool:
 
 def draw_cond(ax: Axes, log: Log) -> None:
     servo = log.frames["/servo"]
-    ax.plot(servo["t"], servo["cond_Lv"], color="C3", label="cond(L_v)")
-    ax.set_ylim(0, 1.1 * peak(servo["cond_Lv"].to_numpy(float)))  # cond >= 1: from 0
+    ax.plot(servo["t"], servo["cond_Lv"], color="C3", label="cond(L_v)", gid=CURVE)
     ax.set(xlabel="t (s)", ylabel="cond(L_v)", title="condition number of L_v")
     ax.legend(fontsize=8)
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How a time-series panel's y-axis is fitted: spanning at least +-``span``, from
+    ``bottom`` where there is one (cond >= 1 from 0)."""
+
+    span: float = 0.0
+    bottom: float | None = None
+
+
+SCALES: dict[Callable, Scale] = {
+    draw_errors: Scale(),
+    draw_translational_velocity: Scale(span=MIN_SPAN),
+    draw_rotational_velocity: Scale(span=MIN_SPAN),
+    draw_cond: Scale(bottom=0.0),
+}
+"""The time-series panels, whose y-scale ``_scale`` fits (shared by the runs' columns)."""
+
+
+def _envelope(ax: Axes) -> Array:
+    """The largest |y| of the panel's curves at each sample (0 where none is finite)."""
+    curves = [np.asarray(line.get_ydata(), float) for line in ax.get_lines()
+              if line.get_gid() == CURVE]  # fmt: skip
+    if not curves:
+        return np.zeros(0)
+    with np.errstate(all="ignore"):
+        return np.nan_to_num(np.abs(np.column_stack(curves)), posinf=0.0).max(axis=1)
+
+
+def _levels(envelope: Array) -> tuple[float, float]:
+    """The peak of a panel's curves and their level: the largest value outside the spike
+    around the peak (``SPIKE_WIDTH``) where the peak is a spike, else the peak itself."""
+    if not envelope.size or not envelope.max() > 0:
+        return 0.0, 0.0
+    i, width = int(envelope.argmax()), max(2, round(SPIKE_WIDTH * envelope.size))
+    rest = np.delete(envelope, np.s_[max(0, i - width) : i + width + 1])
+    top, level = float(envelope[i]), float(rest.max()) if rest.size else 0.0
+    return top, level if top > SPIKE * level else top
+
+
+def _nice(x: float) -> float:
+    """The smallest of 1, 2 and 5 times a power of ten at least ``x`` (> 0)."""
+    decade = 10.0 ** math.floor(math.log10(x))
+    return next(m * decade for m in (1, 2, 5, 10) if m * decade >= x * (1 - 1e-12))
+
+
+def _scale(axes: Sequence[Axes], scale: Scale) -> None:
+    """One y-scale for ``axes`` (a panel, or the same panel of several runs, which share
+    their y-axis): linear over their curves, or symlog, linear up to their level (made a
+    round number) where a spike would flatten them (``SPIKE``), said in the title."""
+    top, level = map(max, zip(*(_levels(_envelope(ax)) for ax in axes), strict=True))
+    spike = level > 0 and top > SPIKE * level
+    if spike:
+        linear = _nice(level)
+        within = f"below {linear:g}" if scale.bottom is not None else f"within ±{linear:g}"
+    for ax in axes:
+        if spike:
+            ax.set_yscale("symlog", linthresh=linear, linscale=2.0)
+            ax.set_title(f"{ax.get_title()} (symlog axis: linear {within})")
+        ax.relim()
+        ax.autoscale_view(scalex=False)
+    low, high = axes[0].get_ylim()
+    if scale.bottom is not None:
+        low = scale.bottom
+    axes[0].set_ylim(min(low, -scale.span), max(high, scale.span))
+    for ax in axes[1:]:
+        ax.set_ylim(axes[0].get_ylim())
 
 
 def _screen(P: Array) -> Array:
@@ -201,39 +374,49 @@ def _spans_a_circle(P: Array) -> bool:
     )
 
 
-def draw_trajectory(ax: Axes, log: Log) -> None:
-    """The camera centre c*tc in the desired camera frame c*, the optical axis at the start
-    and at the end, the points, and for three points the cylinder of singularities through
-    them (the steps whose pose is not finite left out)."""
-    pose_df = _finite_rows(log.frames["/camera_pose"], list(POSE))
-    c = pose_df[["tx", "ty", "tz"]].to_numpy(float)
-    P = desired_points(log)
+def same_scene(logs: Sequence[Log]) -> bool:
+    """Whether the runs servoed the same points to the same desired pose (s_sp and s_pp of
+    one experiment): their camera paths then go into one 3D plot (``draw_trajectories``)."""
+    scenes = [desired_points(log) for log in logs]
+    return all(
+        P.shape == scenes[0].shape and np.isfinite(P).all() and np.allclose(P, scenes[0])
+        for P in scenes
+    )
+
+
+def draw_trajectories(ax: Axes, logs: Sequence[Log]) -> None:
+    """The camera centre c*tc of each run in the desired camera frame c*, the optical axis
+    at the start and at the end, the points (of the first run), and for three points the
+    cylinder of singularities through them (the steps whose pose is not finite left out).
+    One run: its path blue, its optical axis blue at the start, red at the end; several
+    (of the same scene, ``same_scene``): each its own colour, its end's axis too."""
+    P = desired_points(logs[0])
     cylinder = _spans_a_circle(P)
-    everything = np.vstack([c, P[np.isfinite(P).all(axis=1)], np.zeros((1, 3))])
+    poses = [_finite_rows(log.frames["/camera_pose"], list(POSE)) for log in logs]
+    centres = [df[["tx", "ty", "tz"]].to_numpy(float) for df in poses]
+    everything = np.vstack([*centres, P[np.isfinite(P).all(axis=1)], np.zeros((1, 3))])
     size = max(float(np.ptp(everything, axis=0).max()), 2 * circumcircle(P)[1] if cylinder else 0)
     size = size or 1.0
     ax.plot(*_screen(np.vstack([P, P[:1]])).T, "k-o", ms=4, lw=0.8, label="points P*")
-    ax.plot(*_screen(c).T, color="C0", lw=1.5, label="camera centre")
     ax.plot(0, 0, 0, "*", color="C3", ms=12, label="desired c*")
-    ends = ((pose_df.iloc[0], "C0"), (pose_df.iloc[-1], "C3")) if len(c) else ()
-    for row, color in ends:
-        axis = rotation(_vector(row, ["tux", "tuy", "tuz"]))[:, 2] * 0.2 * size
-        start = _vector(row, ["tx", "ty", "tz"])
-        ax.quiver(*_screen(start), *_screen(axis), color=color, arrow_length_ratio=0.25)
-    if len(c):
-        ax.plot(*_screen(c[0]), "o", color="C0", mfc="none", ms=8, label="initial")
+    single = len(logs) == 1
+    for j, (log, pose_df, c) in enumerate(zip(logs, poses, centres, strict=True)):
+        color = "C0" if single else f"C{j}"
+        label = "camera centre" if single else plain(f"s_{log.features}: {log.outcome}")
+        ax.plot(*_screen(c).T, color=color, lw=1.5, label=label)
+        if not len(c):
+            continue
+        start, end = ("C0", "C3") if single else ("k", color)
+        for row, arrow in ((pose_df.iloc[0], start), (pose_df.iloc[-1], end)):
+            axis = rotation(_vector(row, ["tux", "tuy", "tuz"]))[:, 2] * 0.2 * size
+            origin = _vector(row, ["tx", "ty", "tz"])
+            ax.quiver(*_screen(origin), *_screen(axis), color=arrow, arrow_length_ratio=0.25)
+        ax.plot(*_screen(c[0]), "o", color=color, mfc="none", ms=8,
+                label="initial" if single else None)  # fmt: skip
     handles, _ = ax.get_legend_handles_labels()
-    handles += [
-        Line2D(
-            [],
-            [],
-            color="C0",
-            marker=r"$\rightarrow$",
-            ls="none",
-            ms=12,
-            label="optical axis (blue: start, red: end)",
-        ),
-    ]
+    which = "blue: start, red: end" if single else "black: start, the run's colour: end"
+    handles.append(Line2D([], [], color="C0" if single else "k", marker=r"$\rightarrow$",
+                          ls="none", ms=12, label=f"optical axis ({which})"))  # fmt: skip
     if cylinder:
         handles.append(_draw_cylinder(ax, P, everything, size))
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(-0.1, 1.02))
@@ -243,24 +426,46 @@ def draw_trajectory(ax: Axes, log: Log) -> None:
         xlim=(middle[0] - half, middle[0] + half),
         ylim=(middle[1] - half, middle[1] + half),
         zlim=(middle[2] + half, middle[2] - half),  # y down
-        xlabel="x (m)",
-        ylabel="z (m)",
-        zlabel="y (m)",
-        title="camera trajectory in c*",
+        title="camera trajectory in c*" if single else "camera trajectories in c*",
     )
+    for axis, label, angle in ((ax.xaxis, "x (m)", 0), (ax.yaxis, "z (m)", 0),
+                               (ax.zaxis, "y (m), down", 90)):  # fmt: skip
+        axis.set_rotate_label(False)  # upright, not along the axis (upside down for y)
+        axis.set_label_text(label, rotation=angle)
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(elev=20, azim=-120)
 
 
+def draw_trajectory(ax: Axes, log: Log) -> None:
+    """One run's camera trajectory (``draw_trajectories``)."""
+    draw_trajectories(ax, [log])
+
+
 Drawer = Callable[[Axes, Log], None]
-SINGLE: dict[str, tuple[tuple[Drawer, ...], tuple[float, float]]] = {
-    "image": ((draw_image,), (6.4, 5.2)),
-    "errors": ((draw_errors,), (6.4, 4.0)),
-    "velocities": ((draw_translational_velocity, draw_rotational_velocity), (6.4, 6.4)),
-    "trajectory": ((draw_trajectory,), (6.4, 6.4)),
-    "cond": ((draw_cond,), (6.4, 3.6)),
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A figure of one run: its panels in a grid of ``columns`` (row after row, only those
+    the run has, ``APPLIES``), and its size (inches)."""
+
+    drawers: tuple[Drawer, ...]
+    size: tuple[float, float]
+    columns: int = 1
+
+
+SINGLE: dict[str, Kind] = {
+    "images": Kind((draw_desired_image, draw_initial_image), (12.4, 5.2), columns=2),
+    "image": Kind((draw_image,), (6.4, 5.2)),
+    "errors": Kind((draw_errors,), (6.4, 4.0)),
+    "velocities": Kind((draw_translational_velocity, draw_rotational_velocity), (6.4, 6.4)),
+    "trajectory": Kind((draw_trajectory,), (6.4, 6.4)),
+    "cond": Kind((draw_cond,), (6.4, 3.6)),
 }
-ROWS: tuple[tuple[Drawer, float], ...] = (
+IMAGE_ROW = (draw_desired_image, draw_initial_image)
+"""The camera images, side by side in a run's column of the comparison."""
+ROWS: tuple[tuple[Drawer | tuple[Drawer, ...], float], ...] = (
+    (IMAGE_ROW, 2.9),
     (draw_image, 5.0),
     (draw_trajectory, 6.0),
     (draw_errors, 3.6),
@@ -268,8 +473,22 @@ ROWS: tuple[tuple[Drawer, float], ...] = (
     (draw_rotational_velocity, 3.2),
     (draw_cond, 3.0),
 )
+PAIRS: tuple[tuple[tuple[Drawer, ...], float], ...] = (
+    (IMAGE_ROW, 5.0),
+    ((draw_image, draw_trajectory), 5.6),
+    ((draw_translational_velocity, draw_rotational_velocity), 3.6),
+    ((draw_errors, draw_cond), 3.6),
+)
+"""The comparison of one run (a robot run, A3, A7): its panels two by two, as the paper's
+Figs. 10-15 set them."""
+SHARED_TRAJECTORY_HEIGHT = 7.5
+"""The one 3D plot of several runs of the same scene (inches), across their columns."""
 FIGURE_KINDS = (*SINGLE, "comparison")
-APPLIES: dict[Drawer, Callable[[Log], bool]] = {draw_cond: has_cond}
+APPLIES: dict[Drawer, Callable[[Log], bool]] = {
+    draw_cond: has_cond,
+    draw_desired_image: _has_image("/desired_image"),
+    draw_initial_image: _has_image("/image"),
+}
 """The panels drawn only for the runs that have what they show; the others, for every run."""
 
 
@@ -287,14 +506,16 @@ def drawn(drawer: Drawer, log: Log) -> bool:
 
 
 def kinds(log: Log) -> list[str]:
-    """The figures of ``SINGLE`` that ``log`` has every panel of (``LogError`` for a log
-    with nothing to plot)."""
+    """The figures of ``SINGLE`` that ``log`` has a panel of (``LogError`` for a log with
+    nothing to plot): the images for a robot run, cond(L_v) for a set with an L_v block."""
     check_plottable(log)
-    return [kind for kind, (drawers, _) in SINGLE.items() if all(drawn(d, log) for d in drawers)]
+    return [kind for kind, k in SINGLE.items() if any(drawn(d, log) for d in k.drawers)]
 
 
-def _add_axes(fig: Figure, spec, drawer: Drawer) -> Axes:
-    return fig.add_subplot(spec, projection="3d" if drawer is draw_trajectory else None)
+def _add_axes(fig: Figure, spec, drawer: Drawer, sharey: Axes | None = None) -> Axes:
+    if drawer is draw_trajectory:
+        return fig.add_subplot(spec, projection="3d")
+    return fig.add_subplot(spec, sharey=sharey)
 
 
 def _finite(log: Log) -> Log:
@@ -306,45 +527,108 @@ def _finite(log: Log) -> Log:
 
 
 def figure(kind: str, log: Log) -> Figure:
-    """One figure of one run: ``kind`` is one of ``kinds(log)``."""
+    """One figure of one run: ``kind`` is one of ``kinds(log)``; the panels of the kind the
+    run has (a robot run older than /desired_image: the initial image alone)."""
     if kind not in kinds(log):
         raise LogError(f"{log.path}: no {kind} figure, s_{log.features} does not log what it shows")
-    drawers, size = SINGLE[kind]
-    fig = Figure(figsize=size, layout="constrained")
-    grid = fig.add_gridspec(len(drawers), 1)
+    spec = SINGLE[kind]
+    drawers = [d for d in spec.drawers if drawn(d, log)]
+    columns = min(spec.columns, len(drawers))
+    rows = math.ceil(len(drawers) / columns)
+    width, height = spec.size
+    fig = Figure(figsize=(width * columns / spec.columns, height), layout="constrained")
+    grid = fig.add_gridspec(rows, columns)
+    finite = _finite(log)
     with np.errstate(all="ignore"):
         for i, drawer in enumerate(drawers):
-            drawer(_add_axes(fig, grid[i, 0], drawer), _finite(log))
+            ax = _add_axes(fig, grid[divmod(i, columns)], drawer)
+            drawer(ax, finite)
+            if drawer in SCALES:
+                _scale([ax], SCALES[drawer])
     fig.suptitle(_title(log))
     return fig
 
 
+def _row_drawers(row: Drawer | tuple[Drawer, ...]) -> tuple[Drawer, ...]:
+    return row if isinstance(row, tuple) else (row,)
+
+
 def comparison(logs: Sequence[Log]) -> Figure:
     """The runs side by side, one column each (s_sp beside s_pp), every panel of a run in
-    its column: image trajectories, 3D trajectory, errors, velocities, cond(L_v) (a row
-    only where a run has its panel, left blank in the columns of the others)."""
+    its column: the camera images (robot runs: desired and initial, side by side), image
+    trajectories, 3D trajectory, errors, velocities, cond(L_v) (a row only where a run has
+    its panel, left out of the columns of the others). Several runs of the same scene
+    (``same_scene``) have one 3D plot across their columns with every run's camera path
+    (as Figs. 5a and 9c); the same time series of the runs share their y-scale."""
     for log in logs:
         check_plottable(log)
-    rows = [(drawer, h) for drawer, h in ROWS if any(drawn(drawer, log) for log in logs)]
+    logs = [_finite(log) for log in logs]
+    if len(logs) == 1:
+        return _paired(logs[0])
+    shared = same_scene(logs)
+    rows = [
+        (row, SHARED_TRAJECTORY_HEIGHT if shared and row is draw_trajectory else h)
+        for row, h in ROWS
+        if any(drawn(d, log) for d in _row_drawers(row) for log in logs)
+    ]
     heights = [h for _, h in rows]
     fig = Figure(figsize=(6.2 * len(logs), sum(heights)), layout="constrained")
     grid = fig.add_gridspec(len(rows), len(logs), height_ratios=heights)
-    for j, log in enumerate(map(_finite, logs)):
-        for i, (drawer, _) in enumerate(rows):
-            if not drawn(drawer, log):
+    headed: set[int] = set()  # the columns whose first panel names the run
+
+    def head(ax: Axes, j: int) -> None:
+        if j not in headed:
+            headed.add(j)
+            ax.set_title(f"{_title(logs[j])}\n{ax.get_title()}", fontsize=11)
+
+    with np.errstate(all="ignore"):
+        for i, (row, _) in enumerate(rows):
+            if shared and row is draw_trajectory:
+                draw_trajectories(fig.add_subplot(grid[i, :], projection="3d"), logs)
                 continue
-            ax = _add_axes(fig, grid[i, j], drawer)
-            with np.errstate(all="ignore"):
-                drawer(ax, log)
-            if i == 0:
-                ax.set_title(f"{_title(log)}\nimage trajectories", fontsize=11)
+            panels: list[Axes] = []
+            for j, log in enumerate(logs):
+                drawers = [d for d in _row_drawers(row) if drawn(d, log)]
+                if isinstance(row, tuple) and drawers:
+                    cells = grid[i, j].subgridspec(1, len(row))
+                    for k, drawer in enumerate(drawers):
+                        ax = fig.add_subplot(cells[0, row.index(drawer)])
+                        drawer(ax, log)
+                        if k == 0:
+                            head(ax, j)
+                    continue
+                for drawer in drawers:
+                    ax = _add_axes(fig, grid[i, j], drawer, panels[0] if panels else None)
+                    drawer(ax, log)
+                    panels.append(ax)
+                    head(ax, j)
+            if not isinstance(row, tuple) and row in SCALES and panels:
+                _scale(panels, SCALES[row])
     title = plain(f"{logs[0].name}: {logs[0].experiment.get('title', '')}")
     fig.suptitle(textwrap.fill(title, 60 * len(logs)), fontsize=13)
     return fig
 
 
-def save(fig: Figure, path: Path, dpi: int = 100) -> Path:
-    """Write ``fig`` to ``path`` (format from its suffix)."""
+def _paired(log: Log) -> Figure:
+    """The comparison of a single run: its panels two by two (``PAIRS``), those of a pair
+    it has from the left, the pairs it has none of left out."""
+    rows = [(pair, h) for pair, h in PAIRS if any(drawn(d, log) for d in pair)]
+    fig = Figure(figsize=(12.4, sum(h for _, h in rows)), layout="constrained")
+    grid = fig.add_gridspec(len(rows), 2, height_ratios=[h for _, h in rows])
+    with np.errstate(all="ignore"):
+        for i, (pair, _) in enumerate(rows):
+            for j, drawer in enumerate(d for d in pair if drawn(d, log)):
+                ax = _add_axes(fig, grid[i, j], drawer)
+                drawer(ax, log)
+                if drawer in SCALES:
+                    _scale([ax], SCALES[drawer])
+    title = plain(f"{log.name}: {log.experiment.get('title', '')}")
+    fig.suptitle(f"{textwrap.fill(title, 120)}\n{_title(log)}", fontsize=13)
+    return fig
+
+
+def save(fig: Figure, path: Path, dpi: int = DPI) -> Path:
+    """Write ``fig`` to ``path`` (format from its suffix), raster formats at ``dpi``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with np.errstate(all="ignore"):
         fig.savefig(path, dpi=dpi)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from replicate import foxglove
@@ -88,6 +89,7 @@ class Arm:
         self._seen: Observation | None = None  # this period's observation, until apply()
         self.description = foxglove.robot_description(self.model.urdf_path)
         self.camera_path = foxglove.Thinned(CAMERA_PATH_POSES)
+        self.desired_image: NDArray[np.uint8] | None = None  # observe_desired(): at step 0
 
     def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
         try:
@@ -143,7 +145,8 @@ class Arm:
     def _telemetry(self, t: float, q: Array, dq: Array, fMe: Array) -> dict[str, Any]:
         """The arm's channels at step k: /joints, /joint_states (what Foxglove's URDF layer
         reads), /tf (with the URDF's root link on base, where the layer hangs the model),
-        /camera_path (the true camera's poses so far) and, at step 0, /robot_description."""
+        /camera_path (the true camera's poses so far) and, at step 0, /robot_description
+        and /desired_image (the image from the desired pose, where images are logged)."""
         fMc = fMe @ self.eMc
         self.camera_path.add(self.k, fMc)
         transforms = {
@@ -178,6 +181,11 @@ class Arm:
         }
         if self.k == 0 and self.description is not None:
             telemetry["/robot_description"] = (foxglove.STRING, {"data": self.description[0]})
+        if self.k == 0 and self.image_every and self.desired_image is not None:
+            telemetry["/desired_image"] = (
+                foxglove.COMPRESSED_IMAGE,
+                foxglove.compressed_image(t, "desired_camera", self.desired_image),
+            )
         return telemetry
 
     def _joint_limit(self, q: Array) -> tuple[str, str] | None:
@@ -194,8 +202,11 @@ class Arm:
         return "joint_limit", f"joint {joints} < {self.config.joint_margin_deg:g} deg"
 
     def observe_desired(self) -> Observation:
-        """The view from the desired pose (teach by showing), rendered without moving the arm."""
-        return self._observation(self.fMcd, {})
+        """The view from the desired pose (teach by showing), rendered without moving the arm;
+        its image is logged once, on /desired_image at step 0."""
+        obs = self._observation(self.fMcd, {})
+        self.desired_image = obs.image
+        return obs
 
     def joint_velocities(self, v_c: Array) -> Array:
         """dq/dt for the end-effector twist eVc_hat v_c (the robot resolves it)."""
