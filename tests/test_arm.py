@@ -94,7 +94,8 @@ def test_run_1_logs_every_channel(shipped_runs):
         count = {c.topic: counts[cid] for cid, c in reader.get_summary().channels.items()}
     expected = {"/servo", "/camera_pose", "/points", "/joints", "/tf", "/image"}
     expected |= {"/image_annotations", "/joint_states", "/camera_path"}  # for Foxglove
-    assert expected | {"/camera_calibration", "/robot_description"} == set(channels)
+    once = {"/robot_description", "/desired_image"}  # at step 0
+    assert expected | {"/camera_calibration"} | once == set(channels)
     steps = summary.steps + 1
     assert all(count[topic] == steps for topic in expected)  # every frame by default
     png = base64.b64decode(read_messages(log, "/image")[0]["data"])
