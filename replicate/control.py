@@ -9,7 +9,8 @@ choices of Lhat.
 - depths ``scaled``: ``Phat_iz = a_i P_iz``, hence ``|Phat_i| = a_i |P_i|`` (A3, A7);
 - depths ``desired``: ``Phat_iz = P*_z`` from the desired image (the perspective robot
   runs), ``|Phat_i| = |Phat_iz| rho_i`` with ``rho_i = sqrt(x_i^2 + y_i^2 + 1) = 1/|p_isz|``
-  (eq. 25);
+  (eq. 25); with ``depth_scale``, ``Phat_iz = a_i P*_z`` (an error of the desired depth, as
+  a study draws it);
 
 and the matrix is the ``current`` one L(s, Phat), the ``desired`` one L(s*, P*) (the
 fish-eye robot run), or their ``mean`` (L + L*)/2, as ViSP's vpServo::MEAN offers.
@@ -45,7 +46,7 @@ class Control:
     dt: float  # control period (s)
     matrix: str  # one of MATRICES
     depths: str  # one of DEPTHS
-    depth_scale: Array | None  # a_i for depths = "scaled", one per point (None: all 1)
+    depth_scale: Array | None  # a_i for depths "scaled" and "desired", per point (None: 1)
     pair: tuple[int, int]  # the point pair (i, j) of a set that uses one (s_sp's xi)
     max_v: float | None = None  # velocity saturation (m/s, per component), None: none
     max_w: float | None = None  # (rad/s, per component)
@@ -87,7 +88,7 @@ class DepthModel:
     """How the controller estimates the ranges |P_i| it puts into Lhat."""
 
     kind: str  # one of DEPTHS
-    scale: Array | float  # a_i, used by "scaled"
+    scale: Array | float  # a_i, used by "scaled" and "desired"
     desired_depth: float  # P*_z, used by "desired"
 
     @property
@@ -104,7 +105,7 @@ class DepthModel:
             return true_ranges
         if self.kind == "scaled":
             return self.scale * true_ranges
-        return self.desired_depth / np.abs(p_s[..., 2])
+        return self.scale * self.desired_depth / np.abs(p_s[..., 2])
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import base64
 import xml.etree.ElementTree as ET
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -267,10 +268,18 @@ def kannala_brandt(camera: CameraModel, samples: int = 256) -> tuple[Array, floa
 
 def quaternion(M: Array) -> dict[str, float]:
     """The rotation of the 4x4 transform M as Foxglove's {x, y, z, w}."""
+    qx, qy, qz, qw = _quaternion(np.ascontiguousarray(M[:3, :3], dtype=float).tobytes())
+    return {"x": qx, "y": qy, "z": qz, "w": qw}
+
+
+@lru_cache(maxsize=4096)
+def _quaternion(R: bytes) -> tuple[float, float, float, float]:
+    """scipy's quaternion of a rotation matrix, by its bytes: the /camera_path message
+    repeats up to 64 past poses every step (arm.CAMERA_PATH_POSES), each converted once."""
     from scipy.spatial.transform import Rotation  # on first use: scipy is 0.2 s of start-up
 
-    qx, qy, qz, qw = Rotation.from_matrix(M[:3, :3]).as_quat()
-    return {"x": float(qx), "y": float(qy), "z": float(qz), "w": float(qw)}
+    qx, qy, qz, qw = Rotation.from_matrix(np.frombuffer(R).reshape(3, 3)).as_quat()
+    return float(qx), float(qy), float(qz), float(qw)
 
 
 def vector(p: Array) -> dict[str, float]:

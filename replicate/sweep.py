@@ -28,7 +28,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from functools import partial
 from itertools import islice
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 from urllib.parse import urlsplit
 
 import numpy as np
@@ -176,6 +176,20 @@ class Work:
     def poses(self, task: Task) -> tuple[Array, Array]:
         return self.t[task.start : task.stop], self.tu[task.start : task.stop]
 
+    def job(self, task: Task, exp: Any = None) -> tuple[Callable[..., Any], tuple[Any, ...]]:
+        """The function that runs ``task`` and its arguments, with ``exp`` (a Dask future of
+        it, say) for the experiment where given."""
+        return run_task, (self.exp if exp is None else exp, self.fov_deg, task, *self.poses(task))
+
+
+class Jobs(Protocol):
+    """What a runner runs: an experiment every task shares (``exp``) and each task's call
+    (``job``), as ``Work`` has them for a sweep and ``replicate.study`` for a study."""
+
+    exp: Experiment
+
+    def job(self, task: Any, exp: Any = None) -> tuple[Callable[..., Any], tuple[Any, ...]]: ...
+
 
 def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -> dict[str, Array]:
     """Simulate one chunk; the per-run figures the table keeps."""
@@ -189,38 +203,53 @@ def run_task(exp: Experiment, fov_deg: float, task: Task, t: Array, tu: Array) -
     }
 
 
-Results = Iterator[tuple[Task, dict[str, Array]]]
-Runner = Callable[[Work, list[Task], Stop], Results]
-"""Runs the tasks, yielding each one's results as it finishes, until all are done or
-``stop()`` says to stop; it leaves nothing running behind it."""
+Results = Iterator[tuple[Any, Any]]
+Runner = Callable[[Jobs, list[Any], Stop], Results]
+"""Runs the tasks, yielding each one's task and results as it finishes, until all are done
+or ``stop()`` says to stop; it leaves nothing running behind it."""
 
 
-def local_runner(workers: int) -> Runner:
+def local_runner(workers: int, renders: bool = False) -> Runner:
     """Runs the tasks in ``workers`` local processes (one included: the sweep process only
-    waits, so that it can stop them at once)."""
-    return partial(_in_workers, workers)
+    waits, so that it can stop them at once). Tasks that render (``renders``: the robot runs
+    of a study) get spawned workers, each with its own OpenGL context (a process forked from
+    one that started OpenGL has none) and its share of llvmpipe's threads."""
+    return partial(_in_workers, workers, renders)
 
 
-def _in_workers(workers: int, work: Work, todo: list[Task], stop: Stop) -> Results:
+def _in_workers(workers: int, renders: bool, work: Jobs, todo: list[Any], stop: Stop) -> Results:
     # forked on Linux: a worker starts at once, and its parent is this process, whose death
-    # kills it (_worker_start); elsewhere the platform's start method
-    context = multiprocessing.get_context("fork") if sys.platform == "linux" else None
+    # kills it (_worker_start); elsewhere, or for rendering, the platform's start method
+    fork = sys.platform == "linux" and not renders
+    context = multiprocessing.get_context("fork" if fork else "spawn" if renders else None)
+    count = min(workers, len(todo))
+    threads = max(1, (os.cpu_count() or 1) // max(count, 1)) if renders else None
     pool = ProcessPoolExecutor(
-        min(workers, len(todo)), context, initializer=_worker_start, initargs=(os.getpid(),)
+        count, context, initializer=_worker_start, initargs=(os.getpid(), threads)
     )
 
-    def submit(task: Task) -> Future:
-        return pool.submit(run_task, work.exp, work.fov_deg, task, *work.poses(task))
+    def submit(task: Any) -> Future:
+        function, args = work.job(task)
+        return pool.submit(function, *args)
 
+    finished = False
     try:
         yield from _as_done(submit, todo, IN_FLIGHT_PER_WORKER * workers, stop)
+        finished = not stop()
     finally:
-        _kill(pool)
+        if finished:  # every task done: the idle workers end as a pool's do
+            pool.shutdown()
+        else:
+            _kill(pool)
 
 
-def _worker_start(parent: int) -> None:
+def _worker_start(parent: int, threads: int | None = None) -> None:
     """A local worker ignores Ctrl-C (a terminal sends it to the whole process group: the
-    parent stops the workers), ends on SIGTERM, and, on Linux, dies with its parent."""
+    parent stops the workers), ends on SIGTERM, and, on Linux, dies with its parent; with
+    ``threads``, llvmpipe (OpenGL on the CPU) rasterises on that many threads, unless
+    LP_NUM_THREADS says otherwise."""
+    if threads is not None:
+        os.environ.setdefault("LP_NUM_THREADS", str(threads))
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform == "linux":
@@ -243,13 +272,13 @@ def _kill(pool: ProcessPoolExecutor) -> None:
     pool.shutdown()
 
 
-def _as_done(submit: Callable[[Task], Any], todo: list[Task], window: int, stop: Stop) -> Results:
+def _as_done(submit: Callable[[Any], Any], todo: list[Any], window: int, stop: Stop) -> Results:
     """Submits the tasks, at most ``window`` under way at a time, and yields each one's
     task and result as it finishes (``concurrent.futures`` or Dask futures), until all are
     done or ``stop()``; a future that failed because a worker was stopped by the same
     signal ends the iteration instead of raising."""
     waiting = iter(todo)
-    pending: dict[Any, Task] = {}
+    pending: dict[Any, Any] = {}
     while not stop():
         for task in islice(waiting, window - len(pending)):
             pending[submit(task)] = task
@@ -370,12 +399,13 @@ def _unreachable(scheduler: Scheduler, why: str) -> UsageError:
     )
 
 
-def _on_dask(client: Client, work: Work, todo: list[Task], stop: Stop) -> Results:
+def _on_dask(client: Client, work: Jobs, todo: list[Any], stop: Stop) -> Results:
     with client:  # closing it, the scheduler forgets the tasks not done
         exp = client.scatter(work.exp, broadcast=True)
 
-        def submit(task: Task) -> Any:
-            return client.submit(run_task, exp, work.fov_deg, task, *work.poses(task), pure=False)
+        def submit(task: Any) -> Any:
+            function, args = work.job(task, exp)
+            return client.submit(function, *args, pure=False)
 
         window = IN_FLIGHT_PER_WORKER * sum(client.nthreads().values())
         yield from _as_done(submit, todo, window, stop)

@@ -78,11 +78,14 @@ def _scheduler(args: argparse.Namespace) -> Scheduler | None:
     return Scheduler(args.scheduler, args.connect_timeout)
 
 
-def _runner(scheduler: Scheduler | None, workers: int | None) -> Runner | None:
-    """The local workers' runner, or the Dask cluster's once reached; None if Ctrl-C
-    interrupted the connection (SIGTERM then ends the process: nothing has run)."""
+def _runner(
+    scheduler: Scheduler | None, workers: int | None, renders: bool = False
+) -> Runner | None:
+    """The local workers' runner (``renders``: for runs that render, ``local_runner``), or
+    the Dask cluster's once reached; None if Ctrl-C interrupted the connection (SIGTERM
+    then ends the process: nothing has run)."""
     if scheduler is None:
-        return local_runner(workers or os.cpu_count() or 1)
+        return local_runner(workers or os.cpu_count() or 1, renders)
     try:
         return connect(scheduler)
     except KeyboardInterrupt:

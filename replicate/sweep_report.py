@@ -27,6 +27,10 @@ from replicate.sweep import OUTCOMES, SETS, Sweep
 METADATA_KEY = b"replicate.sweep"
 SOFTWARE = "replicate sweep"
 """The PNG plot's Software text: what marks a PNG as this tool's output."""
+OUTPUTS = {METADATA_KEY: SOFTWARE, b"replicate.study": "replicate study"}
+"""The commands that write tables and plots, by their tables' metadata key and their
+plots' Software text (``is_ours``: ``replicate study`` checks its outputs here too); a
+JSON-lines file whose first line opens with a key of them is a command's partial rows."""
 PNG_TEXT = {"Software": SOFTWARE}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -81,18 +85,20 @@ def _write(path: Path, write: Callable[[Path], None]) -> None:
         raise UsageError(f"cannot write {path} ({exc.strerror}); choose another --out") from None
 
 
-def check_outputs(table: Path, experiment: Path, force: bool = False) -> None:
+def check_outputs(
+    table: Path, experiment: Path, force: bool = False, extra: tuple[Path, ...] = ()
+) -> None:
     """Refuses, before anything runs and creating nothing, a table path that must not or
     cannot be written, with its plot and its partial table: not a .parquet name, the
     ``experiment`` file, a directory, an existing file that is not this tool's output (``force``
     overwrites it), a read-only file, a parent that is a file or not writable, a name too
-    long for the file system."""
+    long for the file system; and the ``extra`` outputs beside it."""
     if table.suffix != ".parquet":
         raise UsageError(
             f"--out {table}: the table's name must end in .parquet (the plot goes beside it, "
             "as .png); choose another --out"
         )
-    for path in (table, plot_path(table), partial_path(table)):
+    for path in (table, plot_path(table), partial_path(table), *extra):
         try:
             problem = _problem(path, experiment, force)
         except OSError as exc:  # a name too long, a symbolic-link loop, ...
@@ -113,7 +119,10 @@ def _problem(path: Path, experiment: Path, force: bool) -> str | None:
         if not os.access(path, os.W_OK):
             return "the file is read-only"
         if not force and not is_ours(path):
-            return "it exists and is not an output of replicate sweep (add --force to overwrite it)"
+            return (
+                f"it exists and is not an output of {' or '.join(OUTPUTS.values())} (add --force "
+                "to overwrite it)"
+            )
     folder = path.parent
     while not folder.exists():
         folder = folder.parent
@@ -134,16 +143,18 @@ def _name_max(folder: Path) -> int:
 
 
 def is_ours(path: Path) -> bool:
-    """Whether ``path`` is a table (Parquet with METADATA_KEY) or a plot (PNG whose Software
-    text is SOFTWARE) written by this tool."""
+    """Whether ``path`` is a table (Parquet with a key of OUTPUTS), a plot (PNG whose
+    Software text is one of OUTPUTS) or a partial table (JSON lines) written by this tool."""
     try:
         with path.open("rb") as f:
             head = f.read(4096)
         if head.startswith(PNG_MAGIC):
-            return b"tEXtSoftware\x00" + SOFTWARE.encode() in head
+            return any(b"tEXtSoftware\x00" + text.encode() in head for text in OUTPUTS.values())
+        if any(head.startswith(b'{"' + key + b'"') for key in OUTPUTS):
+            return True
         import pyarrow.parquet as pq
 
-        return METADATA_KEY in (pq.read_schema(path).metadata or {})
+        return bool(set(OUTPUTS) & set(pq.read_schema(path).metadata or {}))
     except Exception:  # any unreadable or foreign file: not ours
         return False
 

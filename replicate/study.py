@@ -1,0 +1,424 @@
+"""Robot studies: many runs of a robot experiment, each with factors drawn at random.
+
+A study file (docs/studies.md) names a base robot experiment (1..5 or a file), the feature
+sets, the number of runs, the seed, and the factors drawn per run, each with its
+distribution and range:
+
+- ``hand_eye_translation_mm``, ``hand_eye_rotation_deg``: the hand-eye calibration error.
+  The controller believes ``eMc_hat = eMc E``, with ``E`` (``cMc_hat``, the believed camera
+  in the true camera's frame) a translation of the drawn length along a uniform direction
+  and a rotation of the drawn angle about a uniform axis; a study that draws either
+  replaces the base's believed mounting (the other magnitude then 0 unless drawn too);
+- ``pixel_noise_px``: Gaussian noise of that sigma on every measured pixel coordinate
+  (``faults.pixel_noise_px``);
+- ``initial_rotation_deg``, ``initial_translation_mm``: the initial pose perturbed,
+  ``c*Mc' = c*Mc P``, ``P`` a rotation of the drawn angle about a uniform axis and a
+  translation of the drawn length along a uniform direction (in the initial camera frame);
+- ``depth_scale``: the desired depth of the controller's matrix multiplied by the drawn
+  factor (``control.depth_scale``, the same for every point; 1: the base's estimate).
+
+Every factor of run r draws from its own generator, seeded from (study seed, r, the
+factor's index in ``FACTORS``) through numpy's SeedSequence, and the run's pixel noise from
+(study seed, r, ``NOISE_STREAM``): a run's factors and noise depend on nothing else, so a
+row is the same whatever the worker count, the order of the runs, the other factors, or an
+interruption and ``--resume``. Each feature set runs with the same draws (paired runs).
+Run -1, the reference (``reference = true``), is the base experiment as it is.
+
+One run (``run_one``, on a worker): the Experiment variant (``dataclasses.replace``), then
+``runner.run`` into a log in a temporary directory (kept only with --keep-logs), the log's
+``metrics.analyze`` row, the log deleted. A drawn pose that the arm cannot reach, or from
+which a point is not in the initial image, is a row with outcome ``refused`` and the
+one-line reason; it never stops the study.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import tomllib
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from replicate.config import ExperimentError, Pose, Table
+from replicate.errors import UsageError
+from replicate.experiments import MAX_FILE_BYTES, NAME, Experiment, resolve
+from replicate.features import FEATURE_SETS
+from replicate.geometry import Array, inverse, pose, theta_u
+from replicate.platforms import PLATFORMS
+from replicate.renderers import RENDERERS
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from replicate.sweep import Runner, Stop
+
+
+@dataclass(frozen=True)
+class FactorKind:
+    """A factor a study can draw: its unit, the largest range it takes, and whether it is
+    a magnitude with a uniform random direction (and axis)."""
+
+    low: float
+    high: float
+    directed: bool
+    what: str
+
+
+FACTORS: dict[str, FactorKind] = {
+    "hand_eye_translation_mm": FactorKind(0.0, 100.0, True, "hand-eye translation error (mm)"),
+    "hand_eye_rotation_deg": FactorKind(0.0, 30.0, True, "hand-eye rotation error (deg)"),
+    "pixel_noise_px": FactorKind(0.0, 10.0, False, "pixel noise sigma (px)"),
+    "initial_rotation_deg": FactorKind(0.0, 90.0, True, "initial-pose rotation (deg)"),
+    "initial_translation_mm": FactorKind(0.0, 500.0, True, "initial-pose translation (mm)"),
+    "depth_scale": FactorKind(0.1, 10.0, False, "desired-depth factor of Lhat"),
+}
+"""The factors, in the order of their generators' indices (never reorder: append)."""
+DISTRIBUTIONS = ("uniform", "loguniform")
+NOISE_STREAM = 1000
+"""The SeedSequence key of a run's pixel noise (beside the factors' indices)."""
+REFERENCE_RUN = -1
+REFUSED = "refused"
+"""The outcome of a run whose drawn variant cannot start (the reason says why)."""
+MAX_RUNS = 100_000
+MAX_SEED = 2**63 - 1
+METRICS = (
+    "steps", "final_e", "final_translation_mm", "final_rotation_deg", "max_v_m_s",
+    "max_v_smooth_m_s", "mean_v_m_s", "max_w_rad_s", "max_cond_Lv", "image_deviation_px",
+    "t_1pct_s",
+)  # fmt: skip
+"""The figures of ``metrics.analyze`` a study's table keeps, after the factors, the
+outcome and its reason."""
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str  # a key of FACTORS
+    distribution: str  # one of DISTRIBUTIONS
+    low: float
+    high: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.distribution == "loguniform":
+            return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
+        return float(rng.uniform(self.low, self.high))
+
+    @staticmethod
+    def read(t: Table, name: str) -> Factor:
+        kind = FACTORS[name]
+        f = t.table(name)
+        distribution = f.choice("distribution", DISTRIBUTIONS, "uniform")
+        f.note("range", "list of 2 numbers", f"{kind.low:g} <= low <= high <= {kind.high:g}")
+        low, high = f.vector("range", 2, high=kind.high)
+        if not kind.low <= low <= high <= kind.high:
+            raise ExperimentError(
+                f"{f.where}.range: expected {kind.low:g} <= low <= high <= {kind.high:g} "
+                f"({kind.what}), got [{low:g}, {high:g}]"
+            )
+        if distribution == "loguniform" and low <= 0:
+            raise ExperimentError(f"{f.where}.range: a loguniform factor needs low > 0")
+        f.done()
+        return Factor(name, distribution, float(low), float(high))
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study file, read strictly (``read``); ``n`` and ``seed`` as --n and --seed set them."""
+
+    name: str
+    title: str
+    experiment: str  # the base: 1..5 or a .toml file (relative to the study file)
+    features: tuple[str, ...]
+    n: int
+    seed: int
+    factors: tuple[Factor, ...]
+    reference: bool = True  # run -1: the base experiment as it is
+    max_steps: int | None = None  # the base's stop.max_steps replaced (cheap tests); None: kept
+    renderer: str | None = None  # one of RENDERERS; None: the base's
+
+    def with_options(self, n: int | None, seed: int | None) -> Study:
+        """The study with --n and --seed where given, checked as the file's are."""
+        if n is not None and not 1 <= n <= MAX_RUNS:
+            raise UsageError(f"--n must be a number of runs in [1, {MAX_RUNS:,}], got {n}")
+        if seed is not None and not 0 <= seed <= MAX_SEED:
+            raise UsageError(f"--seed must be an integer in [0, 2**63 - 1], got {seed}")
+        return replace(self, n=self.n if n is None else n, seed=self.seed if seed is None else seed)
+
+    def runs(self) -> list[int]:
+        """The run indices: the reference (-1) first where there is one, then 0..n-1."""
+        return [REFERENCE_RUN] * self.reference + list(range(self.n))
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @staticmethod
+    def read(t: Table) -> Study:
+        t.note("features", "list of names", ", ".join(FEATURE_SETS.names()), ["sp", "pp"])
+        features = t.get("features", list, ["sp", "pp"])
+        names = [f for f in features if isinstance(f, str) and f in FEATURE_SETS]
+        if not features or len(set(names)) < len(features):
+            raise ExperimentError(
+                f"features: expected distinct names drawn from {', '.join(FEATURE_SETS.names())}"
+            )
+        factors = t.table("factors")
+        unknown = sorted(set(factors.data) - set(FACTORS))
+        if unknown:
+            raise ExperimentError(
+                f"factors: unknown factor {unknown[0]!r}; choose from {', '.join(FACTORS)}"
+            )
+        if not factors.data:
+            raise ExperimentError(f"factors: expected at least one of {', '.join(FACTORS)}")
+        study = Study(
+            name=_name(t),
+            title=t.text("title"),
+            experiment=t.text("experiment"),
+            features=tuple(features),
+            n=t.count("n", maximum=MAX_RUNS),
+            seed=t.count("seed", minimum=0, maximum=MAX_SEED),
+            factors=tuple(Factor.read(factors, name) for name in FACTORS if name in factors.data),
+            reference=t.flag("reference", True),
+            max_steps=_optional(t, "max_steps", lambda: t.count("max_steps")),
+            renderer=_optional(t, "renderer", lambda: t.choice("renderer", RENDERERS)),
+        )
+        factors.done()
+        t.done()
+        return study
+
+
+def _optional(t: Table, key: str, read: Callable[[], Any]) -> Any:
+    """``read()`` where the file sets ``key``, else None (the base's value kept)."""
+    t.note(key, "optional", "as the base experiment's key", None)
+    return read() if key in t.data else None
+
+
+def _name(t: Table) -> str:
+    name = t.text("name", max_length=64)
+    if not NAME.fullmatch(name) or ".." in name:
+        raise ExperimentError(f"name: {name[:64]!r} is not a plain name (letters, digits, _-.)")
+    return name
+
+
+def load(path: Path) -> Study:
+    """Read one study file; a bad one is one ExperimentError line naming the file."""
+    try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ExperimentError(f"larger than {MAX_FILE_BYTES >> 10} KiB")
+        return Study.read(Table(tomllib.loads(path.read_text()), ""))
+    except FileNotFoundError:
+        raise ExperimentError(f"no such study file: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    except (OSError, UnicodeDecodeError, RecursionError) as exc:
+        raise ExperimentError(f"{path}: cannot read the file ({exc})") from None
+    except ExperimentError as exc:
+        raise ExperimentError(f"{path.name}: {exc}") from None
+
+
+def base_experiment(study: Study, folder: Path) -> Experiment:
+    """The study's base robot experiment, read now (its file may change between studies),
+    with the study's renderer and max_steps where it sets them."""
+    name = study.experiment
+    if name.endswith(".toml") and not Path(name).is_absolute():
+        name = str(folder / name)
+    exp = resolve(name)
+    if not PLATFORMS[exp.platform].renders:
+        raise ExperimentError(
+            f"experiment: {exp.name} is a free-camera experiment; studies run robot "
+            "experiments (1..5 or an arm .toml); for the free camera use replicate sweep"
+        )
+    if study.renderer is not None:
+        exp = replace(exp, platform_config=replace(exp.platform_config, renderer=study.renderer))
+    if study.max_steps is not None:
+        exp = replace(exp, stop=replace(exp.stop, max_steps=study.max_steps))
+    return exp
+
+
+def generator(seed: int, run: int, stream: int) -> np.random.Generator:
+    """The generator of one stream (a factor's index, or NOISE_STREAM) of one run."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(run + 1, stream)))
+
+
+def _unit(rng: np.random.Generator) -> Array:
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Draw:
+    """One run's factors: each magnitude, and the unit direction of a directed one."""
+
+    values: dict[str, float]
+    directions: dict[str, Array]
+    noise_seed: int
+
+
+def draw(study: Study, run: int) -> Draw:
+    """The factors of run ``run`` (none for the reference run)."""
+    values, directions = {}, {}
+    for factor in study.factors if run != REFERENCE_RUN else ():
+        rng = generator(study.seed, run, list(FACTORS).index(factor.name))
+        values[factor.name] = factor.draw(rng)
+        if FACTORS[factor.name].directed:
+            directions[factor.name] = _unit(rng)
+    noise = generator(study.seed, run, NOISE_STREAM).integers(0, MAX_SEED, endpoint=True)
+    return Draw(values, directions, int(noise))
+
+
+def _vector(d: Draw, name: str, unit: float) -> Array:
+    return d.directions[name] * d.values[name] * unit if name in d.values else np.zeros(3)
+
+
+def _pose_of(M: Array) -> Pose:
+    return Pose(M[:3, 3].copy(), theta_u(M[:3, :3]))
+
+
+def variant(exp: Experiment, study: Study, d: Draw, keep_images: bool) -> Experiment:
+    """The base experiment with run ``d``'s factors; no images logged unless ``keep_images``
+    (a kept log keeps the base's image_every)."""
+    config = exp.platform_config
+    names = set(d.values)
+    if names & {"hand_eye_translation_mm", "hand_eye_rotation_deg"}:
+        cMc_hat = pose(
+            _vector(d, "hand_eye_translation_mm", 1e-3),
+            _vector(d, "hand_eye_rotation_deg", math.radians(1.0)),
+        )
+        config = replace(config, believed_eMc=_pose_of(config.true_eMc.M @ cMc_hat))
+    if not keep_images:
+        config = replace(config, image_every=0)
+    exp = replace(exp, platform_config=config, seed=d.noise_seed)
+    if "pixel_noise_px" in names:
+        exp = replace(exp, faults=replace(exp.faults, pixel_noise_px=d.values["pixel_noise_px"]))
+    if names & {"initial_rotation_deg", "initial_translation_mm"}:
+        P = pose(
+            _vector(d, "initial_translation_mm", 1e-3),
+            _vector(d, "initial_rotation_deg", math.radians(1.0)),
+        )
+        exp = replace(exp, cdMc=_pose_of(exp.cdMc.M @ P))
+    if "depth_scale" in names:
+        scale = np.full(len(exp.points), d.values["depth_scale"])
+        exp = replace(exp, control=replace(exp.control, depth_scale=scale))
+    return exp
+
+
+def base_factors(exp: Experiment, study: Study) -> dict[str, float]:
+    """The factors' values in the base experiment itself (the reference run's row)."""
+    config = exp.platform_config
+    cMc_hat = inverse(config.true_eMc.M) @ config.believed_eMc.M
+    scale = exp.control.depth_scale
+    values = {
+        "hand_eye_translation_mm": float(np.linalg.norm(cMc_hat[:3, 3]) * 1e3),
+        "hand_eye_rotation_deg": float(np.degrees(np.linalg.norm(theta_u(cMc_hat[:3, :3])))),
+        "pixel_noise_px": float(exp.faults.pixel_noise_px),
+        "initial_rotation_deg": 0.0,
+        "initial_translation_mm": 0.0,
+        "depth_scale": 1.0 if scale is None else float(np.mean(scale)),
+    }
+    return {f.name: values[f.name] for f in study.factors}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of the study with one feature set."""
+
+    run: int
+    features: str
+
+
+def log_name(task: Task) -> str:
+    return (
+        f"run-{task.run:05d}-{task.features}.mcap"
+        if task.run >= 0
+        else (f"reference-{task.features}.mcap")
+    )
+
+
+def run_one(exp: Experiment, study: Study, task: Task, logs: Path | None) -> dict[str, Any]:
+    """One run's row: its factors, outcome, reason and figures (``METRICS``); its log in
+    ``logs`` where given, else in a temporary directory, deleted. The reference run keeps
+    the base's own seed."""
+    from replicate.analysis.load import load_log
+    from replicate.analysis.metrics import analyze
+    from replicate.runner import run
+
+    d = draw(study, task.run) if task.run != REFERENCE_RUN else Draw({}, {}, exp.seed)
+    factors = base_factors(exp, study) if task.run == REFERENCE_RUN else d.values
+    head = {"run": task.run, "features": task.features, **factors}
+    with tempfile.TemporaryDirectory(prefix="replicate-study-") as tmp:
+        path = (logs or Path(tmp)) / log_name(task)
+        try:
+            summary = run(variant(exp, study, d, logs is not None), task.features, path)
+        except ExperimentError as exc:
+            return (
+                head | {"outcome": REFUSED, "reason": str(exc)} | dict.fromkeys(METRICS, math.nan)
+            )
+        row = analyze(load_log(path))
+    return (
+        head
+        | {"outcome": row["outcome"], "reason": summary.reason}
+        | {key: row[key] for key in METRICS}
+    )
+
+
+@dataclass(frozen=True)
+class Work:
+    """What every run of a study shares (``replicate.sweep.Jobs``)."""
+
+    exp: Experiment
+    study: Study
+    logs: Path | None
+
+    def job(self, task: Task, exp: Any = None) -> tuple[Callable[..., Any], tuple[Any, ...]]:
+        return run_one, (self.exp if exp is None else exp, self.study, task, self.logs)
+
+
+def tasks(study: Study) -> list[Task]:
+    return [Task(run, features) for run in study.runs() for features in study.features]
+
+
+def columns(study: Study) -> list[str]:
+    """The table's columns, in order (docs/studies.md)."""
+    return ["run", "features", *(f.name for f in study.factors), "outcome", "reason", *METRICS]
+
+
+def table(rows: Iterable[dict[str, Any]], study: Study) -> pd.DataFrame:
+    """The rows as a DataFrame, sorted by run and feature set (the study's order), typed
+    the same however the rows came (a worker's dict, or a line of the partial file)."""
+    import pandas as pd
+
+    order = {f: i for i, f in enumerate(study.features)}
+    rows = sorted(rows, key=lambda r: (r["run"], order[r["features"]]))
+    df = pd.DataFrame(rows, columns=columns(study))
+    types = {"run": "int64", "features": "str", "outcome": "str", "reason": "str"}
+    return df.astype({c: types.get(c, "float64") for c in df.columns}).reset_index(drop=True)
+
+
+def run_study(
+    exp: Experiment,
+    study: Study,
+    runner: Runner,
+    done: Iterable[dict[str, Any]] = (),
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+    stop: Stop = lambda: None,
+    logs: Path | None = None,
+) -> pd.DataFrame:
+    """The study's table: the rows ``done`` (a resumed study's) and those of the other runs
+    on ``runner``, each passed to ``on_row`` as it finishes; stopped by ``stop()``, it holds
+    the runs finished (``complete`` says whether all are)."""
+    rows = list(done)
+    have = {(row["run"], row["features"]) for row in rows}
+    todo = [task for task in tasks(study) if (task.run, task.features) not in have]
+    if todo:
+        for _, row in runner(Work(exp, study, logs), todo, stop):
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+    return table(rows, study)
+
+
+def complete(df: pd.DataFrame, study: Study) -> bool:
+    """Whether ``df`` holds every run of ``study``."""
+    return len(df) == len(tasks(study))
