@@ -59,7 +59,8 @@ def test_plot_writes_every_figure_kind_of_a_robot_and_a_free_camera_log(robot, f
         f"S-{f}-{kind}.png" for f in ("sp", "pp") for kind in plots.SINGLE
     } - {"S-sp-images.png", "S-pp-images.png", "S-pp-cond.png"} | {"S-comparison.png"}
     for name in written:
-        assert (out / name).read_bytes().startswith(b"\x89PNG"), name
+        data = (out / name).read_bytes()
+        assert data.startswith(b"\x89PNG") and png_dpi(data) >= 150, name
 
 
 def test_the_robot_figures_show_the_desired_and_the_initial_camera_images(robot):

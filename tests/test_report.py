@@ -269,16 +269,18 @@ def test_plot_renders_every_figure_type(shipped_runs, tmp_path, fmt):
     assert main(["plot", *map(str, logs), "--out", str(tmp_path), "--format", fmt]) == 0
     expected = {f"{log.stem}-{kind}.{fmt}" for log in logs for kind in plots.SINGLE}
     expected -= {f"A2-pp-cond.{fmt}"}  # s_pp has no L_v block: no cond(L_v) figure
+    expected -= {f"A2-{f}-images.{fmt}" for f in ("sp", "pp")}  # no camera: no images
     expected.add(f"A2-comparison.{fmt}")
     assert {p.name for p in tmp_path.iterdir()} == expected
     assert set(plots.FIGURE_KINDS) == {*plots.SINGLE, "comparison"}
     signature = {"png": b"\x89PNG", "svg": b"<?xml", "pdf": b"%PDF"}[fmt]
     for name in expected:
         data = (tmp_path / name).read_bytes()
-        assert data.startswith(signature) and len(data) > 10_000, name
+        assert data.startswith(signature) and len(data) > 5_000, name  # PNG: 256 colours
     if fmt == "png":
-        image = matplotlib.image.imread(tmp_path / "B5-sp-image.png")
-        assert image.std() > 0.02
+        for kind in ("image", "images"):  # the latter the fish-eye's camera images
+            image = matplotlib.image.imread(tmp_path / f"B5-sp-{kind}.png")
+            assert image.std() > 0.02
 
 
 def row(**changes) -> dict:

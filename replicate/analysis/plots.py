@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import io
 import math
 import textwrap
 from collections.abc import Callable, Sequence
@@ -39,10 +40,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
+import PIL.Image  # matplotlib's own dependency
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
+from matplotlib.ticker import MaxNLocator
 
 from replicate.analysis.frames import POSE, POSITION, decoded, of_point
 from replicate.analysis.load import Log
@@ -240,20 +243,13 @@ def draw_errors(ax: Axes, log: Log) -> None:
 
 
 def _velocity(ax: Axes, log: Log, columns: tuple[str, ...], symbol: str, unit: str) -> None:
-    """Three velocity components, and the largest norm stated in the panel (the axis spans
+    """Three velocity components, and the largest norm stated in the legend (the axis spans
     at least +-MIN_SPAN, ``SCALES``, so that a velocity numerically zero draws as zero)."""
     servo = log.frames["/servo"]
     for c in columns:
         ax.plot(servo["t"], servo[c], label=f"${symbol}_{c[1]}$", gid=CURVE)
     largest = peak(np.linalg.norm(servo[list(columns)].to_numpy(float), axis=1))
-    ax.text(
-        0.02,
-        0.04,
-        f"max norm {largest:.3g} {unit}",
-        transform=ax.transAxes,
-        bbox={"fc": "white", "ec": "0.8", "alpha": 0.9},
-    )
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title=f"max norm {largest:.3g} {unit}", title_fontsize=8)
 
 
 def draw_translational_velocity(ax: Axes, log: Log) -> None:
@@ -339,8 +335,8 @@ def _scale(axes: Sequence[Axes], scale: Scale) -> None:
         ax.relim()
         ax.autoscale_view(scalex=False)
     low, high = axes[0].get_ylim()
-    if scale.bottom is not None:
-        low = scale.bottom
+    if scale.bottom is not None:  # from it, its top a tenth above the peak (a constant too)
+        low, high = scale.bottom, high if spike else max(high, scale.bottom + 1.1 * top)
     axes[0].set_ylim(min(low, -scale.span), max(high, scale.span))
     for ax in axes[1:]:
         ax.set_ylim(axes[0].get_ylim())
@@ -432,6 +428,8 @@ def draw_trajectories(ax: Axes, logs: Sequence[Log]) -> None:
                                (ax.zaxis, "y (m), down", 90)):  # fmt: skip
         axis.set_rotate_label(False)  # upright, not along the axis (upside down for y)
         axis.set_label_text(label, rotation=angle)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(5))  # tick labels apart
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(elev=20, azim=-120)
 
@@ -627,9 +625,28 @@ def _paired(log: Log) -> Figure:
     return fig
 
 
+def png(fig: Figure, dpi: int = DPI) -> bytes:
+    """``fig`` as a PNG at ``dpi`` (stated in its pHYs chunk), in 256 colours (Pillow's
+    median cut, which keeps the figures' flat colours exact, the panes' light grey too, and
+    shifts a quarter of a percent of the pixels, antialiased edges, by more than 4 of 255):
+    0.37 times the bytes of matplotlib's RGBA, which keeps the report's page, 17 runs'
+    figures in one file, smaller at 150 dpi than it was at 72."""
+    buffer = io.BytesIO()
+    with np.errstate(all="ignore"):
+        fig.savefig(buffer, format="png", dpi=dpi)
+    image = PIL.Image.open(buffer).convert("RGB").quantize(256, PIL.Image.Quantize.MEDIANCUT)
+    out = io.BytesIO()
+    image.save(out, format="png", optimize=True, dpi=(dpi, dpi))
+    return out.getvalue()
+
+
 def save(fig: Figure, path: Path, dpi: int = DPI) -> Path:
-    """Write ``fig`` to ``path`` (format from its suffix), raster formats at ``dpi``."""
+    """Write ``fig`` to ``path`` (format from its suffix; PNG as ``png`` writes it), raster
+    formats at ``dpi``."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".png":
+        path.write_bytes(png(fig, dpi))
+        return path
     with np.errstate(all="ignore"):
         fig.savefig(path, dpi=dpi)
     return path

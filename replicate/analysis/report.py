@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import signal
 import sys
@@ -214,9 +213,7 @@ def run_experiments(
 
 def _png(section: Section) -> str:
     """The section's runs side by side, a PNG at ``plots.DPI`` (150 dpi), base64."""
-    buffer = io.BytesIO()
-    plots.comparison(section.logs).savefig(buffer, format="png", dpi=plots.DPI)
-    return base64.b64encode(buffer.getvalue()).decode()
+    return base64.b64encode(plots.png(plots.comparison(section.logs))).decode()
 
 
 def _rows_html(rows: pd.DataFrame) -> str:
