@@ -12,10 +12,11 @@ import struct
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
-from synthetic import CAMERA, perspective, synthetic_log, unit_vectors
+from synthetic import CAMERA, perspective, rewritten, synthetic_log, unit_vectors
 
 from replicate.analysis import load_log, load_logs, plots, table
 from replicate.analysis.report import Section, report_html
@@ -93,6 +94,18 @@ def test_a_log_without_images_has_no_image_panel(free, robot, tmp_path):
     assert "images" in plots.kinds(log)
     fig = plots.figure("images", log)
     assert titles(fig) == ["(b) initial image, perspective"] and not empty_axes(fig)
+
+
+def test_an_image_that_is_not_a_png_of_the_camera_size_is_left_out(robot, tmp_path):
+    small = base64.b64encode(cv2.imencode(".png", np.zeros((8, 8), np.uint8))[1]).decode()
+    data = {"/desired_image": base64.b64encode(b"not a png").decode(), "/image": small}
+
+    def edit(topic: str, m: dict) -> dict:
+        return m | {"data": data[topic]} if topic in data else m
+
+    log = load_log(rewritten(robot, tmp_path / "odd-sp.mcap", message=edit))
+    assert plots.camera_images(log) == {} and "images" not in plots.kinds(log)
+    assert not [ax for ax in plots.comparison([log]).axes if ax.get_images()]
 
 
 def test_s_pp_has_no_cond_panel_and_both_paths_share_one_3d_plot(free):

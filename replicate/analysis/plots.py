@@ -31,6 +31,7 @@ import base64
 import binascii
 import io
 import math
+import struct
 import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -123,50 +124,62 @@ def _title(log: Log) -> str:
     return plain(f"{log.name} s_{log.features}: {log.outcome}")
 
 
+PNG = b"\x89PNG\r\n\x1a\n"
+MAX_IMAGE_PIXELS = 4096 * 4096
+"""The largest camera image decoded (a log's camera may claim any size)."""
+
+
 @lru_cache(maxsize=16)
-def _first_images(path: str, _mtime_ns: int, topics: tuple[str, ...]) -> dict[str, Array]:
+def _first_images(
+    path: str, _mtime_ns: int, topics: tuple[str, ...], size: tuple[int, int]
+) -> dict[str, Array]:
     """The first image of each of ``topics`` in the log at ``path``, decoded to grey, by a
     scan that stops once it has them all (they are logged at step 0); a message whose data
-    is not an image is left out, and so are the images after a damaged chunk or a chunk
-    above the scan's default bound."""
+    is not a PNG of the camera's ``size`` (width, height) is left out, and so are the
+    images after a damaged chunk or a chunk above the scan's default bound."""
     found: dict[str, Array] = {}
     try:
         for batch in Scan(Path(path)).chunks():  # the images are in its first chunks
             for topic, _, data in batch:
                 if topic in topics and topic not in found:
-                    image = _decoded_image(decoded(data).get("data"))
+                    image = _decoded_image(decoded(data).get("data"), size)
                     if image is not None:
                         found[topic] = image
             if found.keys() == set(topics):
                 break
-    except (OSError, ValueError):  # LogError, a Foreign message: no image to show
+    except (OSError, ValueError, LogError):  # a Foreign message, a damaged file
         pass
     return found
 
 
-def _decoded_image(data: object) -> Array | None:
+def _decoded_image(data: object, size: tuple[int, int]) -> Array | None:
+    """The grey image a PNG (base64) holds, None unless it is one of ``size``."""
     if not isinstance(data, str):
         return None
     try:
-        raw = np.frombuffer(base64.b64decode(data, validate=True), np.uint8)
+        raw = base64.b64decode(data, validate=True)
     except (binascii.Error, ValueError):
         return None
-    image = cv2.imdecode(raw, cv2.IMREAD_GRAYSCALE) if raw.size else None
-    return image if image is not None and image.size else None
+    if raw[:8] != PNG or len(raw) < 24 or struct.unpack(">II", raw[16:24]) != size:
+        return None  # IHDR: width, height (checked before anything is decoded)
+    image = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_GRAYSCALE)
+    return image if image is not None and image.shape == size[::-1] else None
 
 
 def camera_images(log: Log) -> dict[str, Array]:
     """The camera images of ``IMAGES`` that the run logged: topic -> the first image on it
-    (grey, (height, width) uint8), read from the log's file; none for a free-camera run,
-    the desired one missing from a log older than /desired_image."""
+    (grey, (height, width) uint8, the camera's size), read from the log's file; none for a
+    free-camera run, the desired one missing from a log older than /desired_image."""
     topics = tuple(t for t in IMAGES if len(log.frames.get(t, ())))
-    if not topics:
-        return {}
+    camera = log.description.camera
     try:
+        size = (int(camera["width"]), int(camera["height"]))
         mtime = log.path.stat().st_mtime_ns
-    except OSError:
+    except (KeyError, TypeError, ValueError, OSError):
         return {}
-    return _first_images(str(log.path), mtime, topics)
+    if not topics or not 0 < size[0] * size[1] <= MAX_IMAGE_PIXELS:
+        return {}
+    return _first_images(str(log.path), mtime, topics, size)
 
 
 def _has_image(topic: str) -> Callable[[Log], bool]:
