@@ -268,9 +268,9 @@ def _plot_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "plot",
         help="the paper's figures of each log, runs side by side",
-        description="The paper's figures of each run log (image trajectories, errors, "
-        "velocities, the 3D trajectory, cond(L_v)), and the runs of one experiment side by "
-        "side, one file each in --out.",
+        description="The paper's figures of each run log (a robot run's desired and initial "
+        "camera images, image trajectories, errors, velocities, the 3D trajectory, cond(L_v)), "
+        "and the runs of one experiment side by side, one file each in --out (PNG at 150 dpi).",
     )
     p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="MCAP logs of runs")
     p.add_argument(
