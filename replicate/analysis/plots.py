@@ -12,10 +12,11 @@ of a free-camera run or of an older log) is left out, never drawn empty.
 
 A time series whose peak is more than ``SPIKE`` times its level elsewhere (a spike, as
 s_pp's velocity where it crosses the cylinder, or a fast first transient) is drawn on a
-symlog axis, linear up to that level and logarithmic beyond, as its title says.
+symlog axis, linear up to that level (rounded up to 1, 2 or 5 times a power of ten) and
+logarithmic beyond, as its title says.
 
 Matplotlib's object API only (``Figure``, no pyplot state), so any backend-free process
-can render them; ``save`` writes PNG, SVG or PDF.
+can render them; ``save`` writes PNG (``png``: 150 dpi, 256 colours), SVG or PDF.
 
 The cylinder (Theorem 1, SPEC 7): det L_v = 0 when the optical centre lies on the cylinder
 whose section is the circle through the three points, with its axis normal to their plane
