@@ -9,7 +9,9 @@ read.
 
 A claim may need runs beyond its own: another feature set of the same experiment
 (``needs_sets``) or a *variant* of the experiment (``VARIANTS``: the same file with one
-thing changed, such as the exact hand-eye calibration), run and logged beside the others.
+thing changed, such as the exact hand-eye calibration), run and logged beside the others;
+it may be measured on a variant's run (``measured_on``). A table's name is its claim's
+kind, or any name with ``kind = "..."`` (a second claim of one kind).
 """
 
 from __future__ import annotations
@@ -47,6 +49,17 @@ class ClaimSpec:
     note: str = field(default="", metadata={"text": True})
     needs_sets: ClassVar[tuple[str, ...]] = ()  # other feature sets whose runs it compares
     needs_variant: ClassVar[str | None] = None  # a variant of the experiment it compares with
+
+    @property
+    def measured_on(self) -> str | None:
+        """The variant whose run the claim is measured on (None: the experiment's own)."""
+        return None
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        """The variants whose runs the claim needs."""
+        wanted = (self.needs_variant, self.measured_on)
+        return tuple(v for v in dict.fromkeys(wanted) if v is not None)
 
     @classmethod
     def read(cls, t: Table) -> Self:
@@ -123,13 +136,16 @@ def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpe
             raise ExperimentError(f"{per_set.where}: more than {MAX_CLAIMS} claims")
         claims[features] = {}
         for name in list(per_set.data):
-            if name not in CLAIMS:
+            table = per_set.table(name)
+            kind_name = table.data.get("kind", name)
+            if kind_name not in CLAIMS:
                 raise ExperimentError(
-                    f"{per_set.where}: unknown claim {name[:40]!r}; choose one of "
-                    f"{', '.join(CLAIMS.names())}"
+                    f"{table.where}: unknown claim {str(kind_name)[:40]!r}; name one of "
+                    f"{', '.join(CLAIMS.names())}, or give its kind"
                 )
-            kind = CLAIMS[name]
-            spec = kind.read(per_set.table(name))
+            table.choice("kind", CLAIMS.names(), name)  # a second claim of a kind: its kind
+            kind = CLAIMS[kind_name]
+            spec = kind.read(table)
             for other in kind.needs_sets:
                 if other not in sets:
                     raise ExperimentError(
@@ -145,10 +161,10 @@ def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpe
 def variant_runs(claims: dict[str, dict[str, ClaimSpec]]) -> list[tuple[str, str]]:
     """(feature set, variant) of every variant run the claims need, in order, once each."""
     runs = [
-        (features, spec.needs_variant)
+        (features, variant)
         for features, specs in claims.items()
         for spec in specs.values()
-        if spec.needs_variant is not None
+        for variant in spec.variants
     ]
     return list(dict.fromkeys(runs))
 

@@ -1,8 +1,8 @@
 """Rendered images of the target for the simulated eye-in-hand camera.
 
-The target (``urdf/target.urdf``): a white 0.35 x 0.35 x 0.005 m plate whose top face is the
+The target (``urdf/target.urdf``): a white 0.7 x 0.7 x 0.005 m plate whose top face is the
 plane z = 0 of the target frame o, with four black discs of radius ``DISC_RADIUS`` centred
-at ``DISC_CENTRES_O`` (frame o): the corners of a 0.25 m square centred on o, 0.2 mm above
+at ``DISC_CENTRES_O`` (frame o): the corners of a 0.5 m square centred on o, 0.2 mm above
 the plate (the centres of cylinders 0.2 mm thick floating 0.1 mm above it).
 """
 
@@ -25,13 +25,13 @@ from replicate.rendering.perspective import PerspectiveRenderer
 from replicate.shipped import URDF_DIR
 
 TARGET_URDF = str(URDF_DIR / "target.urdf")
-DISC_RADIUS = 0.005
+DISC_RADIUS = 0.01
 DISC_CENTRES_O: Array = np.array(
     [
-        [0.125, 0.125, 0.0002],
-        [-0.125, 0.125, 0.0002],
-        [-0.125, -0.125, 0.0002],
-        [0.125, -0.125, 0.0002],
+        [0.25, 0.25, 0.0002],
+        [-0.25, 0.25, 0.0002],
+        [-0.25, -0.25, 0.0002],
+        [0.25, -0.25, 0.0002],
     ]
 )
 

@@ -169,7 +169,9 @@ class FisheyeRenderer:
                 face = renderer.render(client, wMc @ cMf, window)
                 atlas[y : y + h, offset + x : offset + x + w] = face
                 self._drawn.append((offset + x, y, w, h))
-                regions.append(self._reading(cMf[:3, :3], renderer.camera, window))
+                x0, y0, x1, y1 = self._reading(cMf[:3, :3], renderer.camera, window)
+                if x1 > x0 and y1 > y0:  # empty: the window lies outside the fish-eye's view
+                    regions.append((x0, y0, x1, y1))
         image = self._empty.copy()
         for x0, y0, x1, y1 in merged_boxes(regions):
             image[y0:y1, x0:x1] = self._remap(self.map_u[y0:y1, x0:x1], self.map_v[y0:y1, x0:x1])

@@ -103,7 +103,7 @@ def check(name: str, spec: Check, ev: Evidence, features: str) -> Claim:
     """The claim ``name`` (its kind's ``spec``) checked on the run of ``features``."""
     try:
         with np.errstate(all="ignore"):
-            measured, passed = spec.measure(ev, spec.other(ev, features))
+            measured, passed = spec.measure(ev, spec.other(ev, features, spec.measured_on))
     except Missing as exc:
         return Claim(name, spec.criterion(), str(exc), None, spec.note)
     return Claim(name, spec.criterion(), measured, bool(passed), spec.note)
