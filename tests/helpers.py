@@ -27,3 +27,9 @@ def assert_usage_error(result: subprocess.CompletedProcess, message: str) -> Non
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert message in result.stderr
+
+
+TARGET_SCALE = 2.0
+"""The target's size against the one the rendering tests' poses were written for (discs of
+5 mm on a 0.25 m square; now 10 mm on 0.5 m): their camera distances scale with it, so that
+they render the same images."""

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import FISHEYE, PERSPECTIVE
+from helpers import FISHEYE, PERSPECTIVE, TARGET_SCALE
 from test_rendering import centroid_errors, wMo
 
 from replicate.bullet import connect, p
@@ -221,9 +221,9 @@ def test_gl_window_is_part_of_the_image(client):
 
 @needs_gl
 def test_fisheye_renders_only_the_faces_that_see_something(client, gl_fisheye):
-    """Looking at the target from 0.6 m, the front face alone sees it, over the target's
-    part; the image is the one every face rendered whole gives."""
-    oMc = pose([0.02, -0.03, 0.6], [np.pi, 0.1, 0.2])
+    """Looking at the target from 0.6 m (times TARGET_SCALE), the front face alone sees it,
+    over the target's part; the image is the one every face rendered whole gives."""
+    oMc = pose(np.array([0.02, -0.03, 0.6]) * TARGET_SCALE, [np.pi, 0.1, 0.2])
     windows = gl_fisheye.windows(client, wMo @ oMc)
     front = gl_fisheye.face_cameras[0]
     assert windows[1:] == [[]] * 4

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pytest
-from helpers import FISHEYE, PERSPECTIVE
+from helpers import FISHEYE, PERSPECTIVE, TARGET_SCALE
 
 from replicate.cameras import CameraModel
 from replicate.geometry import inverse, pose, rotation, transform_points
@@ -57,16 +57,17 @@ def image_centroid(camera: CameraModel, cMo: np.ndarray, centre_o: np.ndarray) -
 
 
 def looking_at_target(rng: np.random.Generator) -> np.ndarray:
-    """A camera pose oMc 0.55-1.0 m from a point near the target's centre, looking at it, its
-    optical axis within 30 degrees of the target's normal, with a random roll."""
-    aim = np.array([*rng.uniform(-0.02, 0.02, 2), 0.0])
+    """A camera pose oMc 0.55-1.0 m (times TARGET_SCALE) from a point near the target's
+    centre, looking at it, its optical axis within 30 degrees of the target's normal, with a
+    random roll."""
+    aim = np.array([*rng.uniform(-0.02, 0.02, 2), 0.0]) * TARGET_SCALE
     tilt = np.deg2rad(rng.uniform(0, 30))
     azimuth, roll = rng.uniform(0, 2 * np.pi, 2)
     oRc = rotation([0.0, 0.0, azimuth]) @ rotation([tilt, 0.0, 0.0]) @ rotation([np.pi, 0, 0])
     oRc = oRc @ rotation([0.0, 0.0, roll])
     oMc = np.eye(4)
     oMc[:3, :3] = oRc
-    oMc[:3, 3] = aim - rng.uniform(0.55, 1.0) * oRc[:, 2]
+    oMc[:3, 3] = aim - rng.uniform(0.55, 1.0) * TARGET_SCALE * oRc[:, 2]
     return oMc
 
 
@@ -87,7 +88,7 @@ def centroid_errors(renderer, client: int, n_poses: int, seed: int) -> np.ndarra
 def test_urdf_matches_the_python_constants():
     root = ET.parse(TARGET_URDF).getroot()
     plate, *discs = root.find("link").findall("visual")
-    assert [float(s) for s in plate.find("geometry/box").get("size").split()] == [0.35, 0.35, 0.005]
+    assert [float(s) for s in plate.find("geometry/box").get("size").split()] == [0.7, 0.7, 0.005]
     assert [float(s) for s in plate.find("origin").get("xyz").split()] == [0, 0, -0.0025]
     centres = [[float(s) for s in d.find("origin").get("xyz").split()] for d in discs]
     np.testing.assert_allclose(centres, DISC_CENTRES_O)
@@ -102,8 +103,8 @@ def test_urdf_matches_the_python_constants():
         )
         np.testing.assert_allclose(np.linalg.norm(vertices, axis=1).max(), 1.0)
         np.testing.assert_allclose(vertices[:, 2], 0.0)
-    # the discs sit at the corners of a 0.25 m square centred on o, above the plate z = 0
-    np.testing.assert_allclose(np.abs(DISC_CENTRES_O[:, :2]), 0.125)
+    # the discs sit at the corners of a 0.5 m square centred on o, above the plate z = 0
+    np.testing.assert_allclose(np.abs(DISC_CENTRES_O[:, :2]), 0.25)
     assert np.all(DISC_CENTRES_O[:, 2] > 0)
 
 
@@ -162,7 +163,7 @@ def test_fisheye_dot_lands_where_predicted(client, fisheye, theta_deg, phi_deg):
     oRc = rotation([np.pi, 0, 0]) @ align  # the ray p_s points straight down at the disc
     oMc = np.eye(4)
     oMc[:3, :3] = oRc
-    oMc[:3, 3] = DISC_CENTRES_O[0] - 0.35 * oRc @ p_s
+    oMc[:3, 3] = DISC_CENTRES_O[0] - 0.35 * TARGET_SCALE * oRc @ p_s
     expected = image_centroid(FISHEYE, inverse(oMc), DISC_CENTRES_O[0])
     assert FISHEYE.in_image(expected, margin=10)
     dots = detect_dots(fisheye.render(client, wMo @ oMc), 4, 5000)
@@ -213,7 +214,7 @@ def test_the_target_loads_in_a_second_urdf_parser(client):
     target = yourdfpy.URDF.load(TARGET_URDF, load_meshes=False)
     (link,) = target.robot.links
     plate, *discs = link.visuals
-    np.testing.assert_allclose(plate.geometry.box.size, [0.35, 0.35, 0.005])
+    np.testing.assert_allclose(plate.geometry.box.size, [0.7, 0.7, 0.005])
     np.testing.assert_allclose([d.origin[:3, 3] for d in discs], DISC_CENTRES_O)
     body = p.getBodyUniqueId(0, physicsClientId=client)  # the fixture's only body
     assert p.getNumJoints(body, physicsClientId=client) == 0
@@ -265,11 +266,11 @@ def test_scene_reads_pybullets_shapes(client):
     assert len(scene.shapes) == 5
     plate, *discs = scene.shapes
     assert plate.geometry[0] == p.GEOM_BOX
-    np.testing.assert_allclose(plate.geometry[1], [0.35, 0.35, 0.005])
+    np.testing.assert_allclose(plate.geometry[1], [0.7, 0.7, 0.005])
     np.testing.assert_allclose(scene.poses(client)[0], wMo @ pose([0, 0, -0.0025], [0, 0, 0]))
     np.testing.assert_allclose(
         scene.corners_w(client)[0].max(axis=0) - scene.corners_w(client)[0].min(axis=0),
-        np.abs(wMo[:3, :3]) @ [0.35, 0.35, 0.005],
+        np.abs(wMo[:3, :3]) @ [0.7, 0.7, 0.005],
     )
     for disc, centre in zip(discs, DISC_CENTRES_O, strict=True):
         positions, normals = triangles(disc.geometry)
