@@ -61,3 +61,15 @@ def test_factorised_determinant_equals_the_numerical_one():
     for _ in range(200):
         P = random_points(rng)
         assert np.isclose(np.linalg.det(L_v(P)), factorised_det_L_v(P), rtol=1e-9, atol=1e-14)
+
+
+def test_the_library_circumcircle_agrees_with_this_one():
+    """replicate.geometry.circumcircle (the claims' and the figures' cylinder) against the
+    formula above, written another way."""
+    from replicate.geometry import circumcircle as library
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        P = rng.uniform(-1, 1, (3, 3))
+        for mine, theirs in zip(circumcircle(P), library(P), strict=True):
+            np.testing.assert_allclose(mine, theirs, atol=1e-12)

@@ -54,7 +54,7 @@ from replicate.analysis.load import Log
 from replicate.analysis.metrics import image_paths
 from replicate.analysis.scan import LogError, Scan
 from replicate.cameras import CameraModel
-from replicate.geometry import Array, pose, rotation, transform_points
+from replicate.geometry import Array, circumcircle, pose, rotation, transform_points
 
 MIN_SPAN = 1e-3  # velocity axes span at least +-1e-3 (m/s, rad/s)
 LEGEND_ROWS = 4  # error labels per legend column
@@ -69,14 +69,6 @@ CURVE = "curve"
 """The gid of the lines a time-series panel's y-scale is fitted to (``_scale``)."""
 IMAGES = {"/desired_image": "(a) desired image", "/image": "(b) initial image"}
 """The camera images a robot run logs, the first message of each, and their panels."""
-
-
-def circumcircle(P: Array) -> tuple[Array, float, Array]:
-    """Centre, radius and unit normal of the circle through the three points P (3, 3)."""
-    a, b = P[1] - P[0], P[2] - P[0]
-    n = np.cross(a, b)
-    centre = P[0] + (b @ b * np.cross(n, a) + a @ a * np.cross(b, n)) / (2 * n @ n)
-    return centre, float(np.linalg.norm(centre - P[0])), n / np.linalg.norm(n)
 
 
 def _vector(row: pd.Series, columns: list[str]) -> Array:
