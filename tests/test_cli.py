@@ -5,6 +5,7 @@ import re
 import pytest
 from helpers import assert_usage_error, replicate
 
+from replicate.cli import main
 from replicate.experiments import EXPERIMENTS_DIR, load
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
@@ -42,6 +43,50 @@ def edited(old: str, new: str) -> str:
     return A1.replace(old, new)
 
 
+BAD_CLAIMS = {  # refused as the file is read (in-process: each case costs no interpreter)
+    "claims of a set not run": (
+        edited("[paper.claims.sp.converges]", "[paper.claims.us.converges]"),
+        "paper.claims.us: not a feature set of this experiment",
+    ),
+    "an unknown claim": (
+        edited("[paper.claims.sp.converges]", "[paper.claims.sp.looks_nice]"),
+        "unknown claim 'looks_nice'",
+    ),
+    "an unknown kind": (
+        edited("[paper.claims.sp.converges]", '[paper.claims.sp.mine]\nkind = "nice"'),
+        "unknown claim 'nice'",
+    ),
+    "a bound out of range": (
+        edited("tolerance = 1e-9  # round-off", "tolerance = -1.0  # round-off"),
+        "paper.claims.sp.distances_constant.tolerance must be in [0, 1]",
+    ),
+    "a bound that is not finite": (
+        edited("min_v_m_s = 0.1", "min_v_m_s = nan"),
+        "paper.claims.pp.translates.min_v_m_s: expected a finite number",
+    ),
+    "an unknown key in a claim": (
+        edited("min_change = 0.01", "min_change = 0.01\nmax_change = 2.0"),
+        "paper.claims.pp.features_vary: unknown key 'max_change'",
+    ),
+    "a note of many lines": (
+        edited("min_change = 0.01", 'min_change = 0.01\nnote = """a\nb"""'),
+        "paper.claims.pp.features_vary.note: expected one line",
+    ),
+    "a comparison with a set not run": (
+        edited('features = ["sp", "pp"]', 'features = ["sp"]').replace(
+            "[paper.claims.pp.converges]",
+            "[paper.claims.sp.straighter_path]\n[paper.claims.pp.converges]",
+        ),
+        "straighter_path: compares with s_pp, which this experiment does not run",
+    ),
+    "a variant of a free-camera run": (
+        edited(
+            "[paper.claims.sp.converges]",
+            "[paper.claims.sp.converges]\n[paper.claims.sp.hand_eye_cause]",
+        ),
+        "the exact_eMc variant needs a robot experiment",
+    ),
+}
 BAD_FILES = {
     "malformed": ("gain = = 1", "not valid TOML"),
     "incomplete": (A1.replace("dt = 0.01  # control period (s)\n", ""), "missing key 'dt'"),
@@ -107,6 +152,17 @@ def test_bad_experiment_file_is_one_line_and_exit_2(tmp_path, case):
     result = replicate("run", str(path), "--quiet", cwd=tmp_path)
     assert_usage_error(result, message)
     assert not (tmp_path / "logs").exists()  # refused before any run
+
+
+@pytest.mark.parametrize("case", BAD_CLAIMS)
+def test_bad_claims_are_one_line_and_exit_2_before_any_run(tmp_path, capsys, case):
+    text, message = BAD_CLAIMS[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    assert main(["run", str(path), "-q", "-o", str(tmp_path / "logs/")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "logs").exists()
 
 
 @pytest.mark.parametrize(
