@@ -27,7 +27,8 @@ from replicate.experiments import EXPERIMENTS_DIR, parse
 from replicate.geometry import inverse, pose, transform_points
 from replicate.runner import run
 
-DISC_RADIUS_OVER_SIDE = 0.005 / 0.25  # the target's discs scale with it (urdf/target.urdf)
+DISC_RADIUS_OVER_SIDE = 0.01 / 0.5  # the target's discs scale with it (urdf/target.urdf)
+SHIPPED_D = 1.0  # the desired distance of the shipped B1-B4 (B5's: half of it)
 
 
 def free_camera(name: str, distance: float, side: float) -> dict:
@@ -42,17 +43,19 @@ def free_camera(name: str, distance: float, side: float) -> dict:
     data["scene"]["points"] = (points * [scale, scale, 1.0]).tolist()
     # B5's desired distance (the fish-eye's, half the others') and its displacement are this
     # project's choice, not the paper's: they scale with the scene; B1-B4's are the paper's
-    ratio = data["desired"]["translation"][2] / 0.5 if name == "B5" else 1.0
-    data["desired"]["translation"][2] = distance * ratio
+    scale_d = distance / SHIPPED_D
+    data["desired"]["translation"][2] *= scale_d
     if name == "B5":
-        data["initial"]["translation"] = [x * distance / 0.5 for x in data["initial"]["translation"]]
+        data["initial"]["translation"] = [x * scale_d for x in data["initial"]["translation"]]
     return data
 
 
 def disc_margin_px(exp, log, side: float) -> float:
     """The smallest distance (px) from a disc's edge to the image border along the run."""
     frame = log.frames["/camera_pose"]
-    cdMc = pose(frame[["tx", "ty", "tz"]].to_numpy(float), frame[["tux", "tuy", "tuz"]].to_numpy(float))
+    cdMc = pose(
+        frame[["tx", "ty", "tz"]].to_numpy(float), frame[["tux", "tuy", "tuz"]].to_numpy(float)
+    )
     h = side / 2
     discs_o = np.array([[h, h, 0.0], [-h, h, 0.0], [-h, -h, 0.0], [h, -h, 0.0]])
     radius = DISC_RADIUS_OVER_SIDE * side
@@ -62,7 +65,9 @@ def disc_margin_px(exp, log, side: float) -> float:
         P_c = transform_points(inverse(M) @ exp.cdMo.M, discs_o)
         uv = cam.project(P_c)
         r_px = cam.fu * radius / P_c[:, 2]
-        edge = np.minimum.reduce([uv[:, 0], cam.width - 1 - uv[:, 0], uv[:, 1], cam.height - 1 - uv[:, 1]])
+        edge = np.minimum.reduce(
+            [uv[:, 0], cam.width - 1 - uv[:, 0], uv[:, 1], cam.height - 1 - uv[:, 1]]
+        )
         margins.append((edge - r_px).min())
     return float(min(margins))
 
@@ -74,16 +79,19 @@ def row(name: str, distance: float, side: float, folder: Path) -> str:
     log = load_log(log_path)
     r = analyze(log)
     cond0 = float(log.frames["/servo"]["cond_Lv"].iloc[0])
+    margin = disc_margin_px(exp, log, side)
     return (
         f"| {name} | {distance:.2f} | {side:.3f} | {summary.status} | {summary.steps} | "
-        f"{100 * r['image_deviation_rel']:.1f} % | {cond0:.1f} | {disc_margin_px(exp, log, side):.0f} |"
+        f"{100 * r['image_deviation_rel']:.1f} % | {cond0:.1f} | {margin:.0f} |"
     )
 
 
 def main() -> None:
     cases = [(d, d / 2) for d in (0.5, 0.6, 0.7, 0.75, 0.8, 1.0)] + [(0.7, 0.25), (1.0, 0.25)]
     names = sys.argv[1:] or ["B1", "B2", "B3", "B4", "B5"]
-    print("| exp | D (m) | a (m) | outcome | steps | image dev | cond(L_v) start | disc margin (px) |")
+    print(
+        "| exp | D (m) | a (m) | outcome | steps | image dev | cond(L_v) start | disc margin (px) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:

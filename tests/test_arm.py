@@ -114,11 +114,12 @@ def test_run_1_logs_every_channel(shipped_runs):
 
 def test_desired_depth_comes_from_the_desired_image():
     """P*_z is measured (Thales, from the detected desired dots), not read from the truth."""
-    setup = build(resolve("B1"), "sp")
+    exp = resolve("B1")
+    setup = build(exp, "sp")
     setup.platform.close()
-    Z = setup.law.depths.desired_depth
-    print(f"B1 desired depth from the image: {Z:.6f} m (truth 0.5)")
-    assert Z != 0.5 and abs(Z - 0.5) < 1e-3
+    Z, truth = setup.law.depths.desired_depth, exp.cdMo.translation[2]
+    print(f"B1 desired depth from the image: {Z:.6f} m (truth {truth})")
+    assert Z != truth and abs(Z - truth) < 1e-3
 
 
 def initial_pose(translation: str, theta_u: str) -> str:
