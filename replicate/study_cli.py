@@ -107,7 +107,7 @@ def _run(
 
     with tqdm(
         total=len(tasks(study)), initial=len(done), desc=f"study {study.name}", unit="run",
-        disable=quiet or None, smoothing=0.1,
+        disable=quiet or None, smoothing=0,
     ) as bar:  # fmt: skip
 
         def on_row(row: dict[str, Any]) -> None:

@@ -47,6 +47,7 @@ def plot(df: pd.DataFrame, study: Study, experiment: str, path: Path) -> None:
             )  # fmt: skip
             _reference(ax_row[2], df, factor.name, features, colours[features], experiment)
         ax_row[1].set_yscale("log")
+        ax_row[2].set_yscale("log")  # s_pp's velocities are a hundred times s_sp's on B1
         ax_row[1].set_ylabel("final translation error (mm)")
         ax_row[2].set_ylabel(f"max |v| averaged over {SMOOTH_S:g} s (mm/s)")
         for ax in ax_row:
