@@ -70,10 +70,14 @@ def _rates(ax, df: pd.DataFrame, study: Study, factor, colours: dict[str, str]) 
     for features in study.features:
         ax.plot(
             centres, table[(f"s_{features}", "conv %")], marker="o", color=colours[features],
-            label=f"s_{features}",
+            label=f"s_{features} converged",
+        )  # fmt: skip
+        ax.plot(
+            centres, table[(f"s_{features}", "reach %")], marker="s", ls="--", mfc="none",
+            color=colours[features], label=f"s_{features} within 1 mm, 0.1 deg",
         )  # fmt: skip
     ax.set_ylim(-2, 102)
-    ax.set_ylabel("converged (%)")
+    ax.set_ylabel("runs (%)")
     ax.legend(fontsize=8)
 
 

@@ -16,7 +16,7 @@ import pandas as pd
 from replicate import __version__
 from replicate.errors import UsageError
 from replicate.experiments import Experiment
-from replicate.status import Status
+from replicate.status import Status, reached
 from replicate.study import FACTORS, REFERENCE_RUN, REFUSED, Factor, Study
 from replicate.sweep_report import OUTPUTS, _write, check_outputs, plot_path
 
@@ -144,10 +144,19 @@ def drawn(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["run"] != REFERENCE_RUN]
 
 
+def within(df: pd.DataFrame) -> pd.Series:
+    """Whether each run ended within 1 mm and 0.1 deg of the desired pose (``reached``),
+    whatever stopped it: a noisy run never meets the |e| tolerance, it can still get there."""
+    return pd.Series(
+        reached(df["final_translation_mm"] * 1e-3, df["final_rotation_deg"]), index=df.index
+    )
+
+
 def by_bin(df: pd.DataFrame, study: Study, factor: Factor) -> pd.DataFrame:
-    """Per bin of ``factor`` and feature set: the runs, the converged share (%), the median
-    final pose error (mm, deg) and the median smooth max |v| (mm/s)."""
-    df = drawn(df)
+    """Per bin of ``factor`` and feature set: the runs, the converged share (%), the share
+    within 1 mm and 0.1 deg of the desired pose (%), the median final pose error (mm, deg)
+    and the median smooth max |v| (mm/s)."""
+    df = drawn(df).assign(reached=lambda d: within(d).astype(float))
     e = edges(factor)
     bins = pd.cut(df[factor.name], e, include_lowest=True)
     frames = {}
@@ -158,6 +167,7 @@ def by_bin(df: pd.DataFrame, study: Study, factor: Factor) -> pd.DataFrame:
             {
                 "runs": g.size(),
                 "conv %": g["outcome"].apply(lambda s: 100 * (s == Status.CONVERGED).mean()),
+                "reach %": g["reached"].mean() * 100,
                 "err mm": g["final_translation_mm"].median(),
                 "err deg": g["final_rotation_deg"].median(),
                 "|v| mm/s": g[VELOCITY].median() * 1e3,
