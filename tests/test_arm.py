@@ -119,7 +119,7 @@ def test_desired_depth_comes_from_the_desired_image():
     setup.platform.close()
     Z, truth = setup.law.depths.desired_depth, exp.cdMo.translation[2]
     print(f"B1 desired depth from the image: {Z:.6f} m (truth {truth})")
-    assert Z != truth and abs(Z - truth) < 1e-3
+    assert abs(Z - truth) > 0 and abs(Z - truth) < 1e-3
 
 
 def initial_pose(translation: str, theta_u: str) -> str:

@@ -17,8 +17,7 @@ def run_claims(exp: Experiment, logs: Mapping[str, Path]) -> list[tuple[str, Cla
     log): a claim that compares with a run not among them is not checked and says so."""
     loaded = load_logs(logs.values())
     runs = {features: Run(log, analyze(log)) for features, log in zip(logs, loaded, strict=True)}
-    ev = Evidence(exp, runs)
-    return [(features, claim) for features, claim in check_all(ev) if features in logs]
+    return check_all(Evidence(exp, runs))
 
 
 def claim_lines(exp: Experiment, claims: Iterable[tuple[str, Claim]], features: str) -> list[str]:

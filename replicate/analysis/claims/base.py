@@ -110,9 +110,11 @@ def check(name: str, spec: Check, ev: Evidence, features: str) -> Claim:
 
 
 def check_all(ev: Evidence) -> list[tuple[str, Claim]]:
-    """(feature set, claim) for every claim of the experiment, in the file's order."""
+    """(feature set, claim) for every claim of the experiment on a run the evidence holds,
+    in the file's order (a set whose run is missing has no claims to show)."""
     return [
         (features, check(name, spec, ev, features))
         for features, specs in ev.exp.paper.claims.items()
+        if features in ev.runs
         for name, spec in specs.items()
     ]
