@@ -360,20 +360,31 @@ def test_the_arm_hides_no_disc(name: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def panda_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[RunSummary, Path]]:
-    """The five Panda experiments, each run once: {name: (summary, log)}."""
+def panda_run(tmp_path_factory: pytest.TempPathFactory):
+    """A Panda experiment, run once when first asked for: (summary, log)."""
     out = tmp_path_factory.mktemp("panda")
-    logs = {name: out / f"{name}.mcap" for name in PANDA_EXPERIMENTS}
-    return {name: (run(experiment(name), "sp", log), log) for name, log in logs.items()}
+    cache: dict[str, tuple[RunSummary, Path]] = {}
+
+    def get(name: str) -> tuple[RunSummary, Path]:
+        if name not in cache:
+            log = out / f"{name}.mcap"
+            cache[name] = (run(experiment(name), "sp", log), log)
+        return cache[name]
+
+    return get
 
 
-@pytest.mark.parametrize("name", PANDA_EXPERIMENTS)
-def test_panda_experiment_converges(
-    panda_runs: dict[str, tuple[RunSummary, Path]], name: str
-) -> None:
+@pytest.mark.parametrize(
+    "name",
+    [  # B2-B4 in the slow set (pytest -m slow): CI's 8 minutes hold B1 and B5
+        name if name in ("B1", "B5") else pytest.param(name, marks=pytest.mark.slow)
+        for name in PANDA_EXPERIMENTS
+    ],
+)
+def test_panda_experiment_converges(panda_run, name: str) -> None:
     """Within 1 mm and 0.1 deg, hand-eye error included, every joint outside the activation
     zones of its limits (the minimum-norm solution alone moved the arm)."""
-    summary, log = panda_runs[name]
+    summary, log = panda_run(name)
     q = np.array([m["q"] for m in read_messages(log, "/joints")])
     lower, upper = JOINT_LIMITS.T
     margin = np.minimum(q - lower, upper - q) / (upper - lower)
