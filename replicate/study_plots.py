@@ -46,8 +46,9 @@ def plot(df: pd.DataFrame, study: Study, experiment: str, path: Path) -> None:
                 label=f"s_{features}{text}",
             )  # fmt: skip
             _reference(ax_row[2], df, factor.name, features, colours[features], experiment)
-        ax_row[1].set_yscale("log")
-        ax_row[2].set_yscale("log")  # s_pp's velocities are a hundred times s_sp's on B1
+        _log_scale(ax_row[1], drawn(df)["final_translation_mm"])
+        converged = df[df["outcome"] == Status.CONVERGED]  # those drawn on the panel
+        _log_scale(ax_row[2], converged[VELOCITY])  # s_pp's are a hundred times s_sp's on B1
         ax_row[1].set_ylabel("final translation error (mm)")
         ax_row[2].set_ylabel(f"max |v| averaged over {SMOOTH_S:g} s (mm/s)")
         for ax in ax_row:
@@ -61,6 +62,12 @@ def plot(df: pd.DataFrame, study: Study, experiment: str, path: Path) -> None:
         _write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", metadata=PNG_TEXT))
     finally:
         plt.close(fig)
+
+
+def _log_scale(ax, values: pd.Series) -> None:
+    """A log y-axis where some value is positive (the runs may be too short for one)."""
+    if (values > 0).any():
+        ax.set_yscale("log")
 
 
 def _rates(ax, df: pd.DataFrame, study: Study, factor, colours: dict[str, str]) -> None:
