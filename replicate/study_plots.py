@@ -11,14 +11,15 @@ import pandas as pd
 
 from replicate.analysis.metrics import SMOOTH_S
 from replicate.status import Status
-from replicate.study import FACTORS, REFERENCE_RUN, Study
+from replicate.study import FACTORS, REFERENCE_RUN, REFUSED, Study
 from replicate.study_report import VELOCITY, by_bin, drawn, edges, slopes
 from replicate.sweep_report import OUTPUTS, _write
 
 PNG_TEXT = {"Software": OUTPUTS[b"replicate.study"]}
 
 
-def plot(df: pd.DataFrame, study: Study, experiment: str, path: Path) -> None:
+def plot(df: pd.DataFrame, study: Study, exp: str, path: Path) -> None:
+    """The study's figure (module docstring) as PNG at ``path``; ``exp``: the base's name."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,34 +30,27 @@ def plot(df: pd.DataFrame, study: Study, experiment: str, path: Path) -> None:
     fits = slopes(df, study)
     colours = {f: f"C{i}" for i, f in enumerate(study.features)}
     for ax_row, factor in zip(axes, study.factors, strict=True):
-        label = FACTORS[factor.name].what
         _rates(ax_row[0], df, study, factor, colours)
         for features in study.features:
-            runs = drawn(df)
-            runs = runs[runs["features"] == features]
-            ok = runs["outcome"] == Status.CONVERGED
-            x = runs[factor.name]
-            error = runs["final_translation_mm"]
-            ax_row[1].scatter(x[ok], error[ok], s=8, color=colours[features], label=f"s_{features}")
-            ax_row[1].scatter(x[~ok], error[~ok], s=14, marker="x", color=colours[features])
             fit = fits[(fits["features"] == features) & (fits["factor"] == factor.name)]
             text = f" ({fit.slope.iloc[0]:.3g} +- {fit.se.iloc[0]:.2g} /unit)" if len(fit) else ""
-            ax_row[2].scatter(
-                x[ok], 1e3 * runs[VELOCITY][ok], s=8, color=colours[features],
-                label=f"s_{features}{text}",
-            )  # fmt: skip
-            _reference(ax_row[2], df, factor.name, features, colours[features], experiment)
-        _log_scale(ax_row[1], drawn(df)["final_translation_mm"])
-        converged = df[df["outcome"] == Status.CONVERGED]  # those drawn on the panel
-        _log_scale(ax_row[2], converged[VELOCITY])  # s_pp's are a hundred times s_sp's on B1
+            for ax, column, scale, label in (
+                (ax_row[1], "final_translation_mm", 1.0, f"s_{features}"),
+                (ax_row[2], VELOCITY, 1e3, f"s_{features}{text}"),
+            ):
+                _runs(ax, df, factor.name, features, column, scale, colours[features], label)
+                _reference(ax, df, factor.name, features, column, scale, colours[features], exp)
+        started = drawn(df)[drawn(df)["outcome"] != REFUSED]  # those drawn on the panels
+        _log_scale(ax_row[1], started["final_translation_mm"])
+        _log_scale(ax_row[2], started[VELOCITY])  # s_pp's are a hundred times s_sp's on B1
         ax_row[1].set_ylabel("final translation error (mm)")
         ax_row[2].set_ylabel(f"max |v| averaged over {SMOOTH_S:g} s (mm/s)")
         for ax in ax_row:
-            ax.set_xlabel(label)
+            ax.set_xlabel(FACTORS[factor.name].what)
             ax.grid(alpha=0.3)
-        ax_row[1].legend(fontsize=8, title="x: not converged", title_fontsize=8)
-        ax_row[2].legend(fontsize=8)
-    fig.suptitle(f"study {study.name}: {study.n} runs of {experiment}, seed {study.seed}")
+        for ax in ax_row[1:]:
+            ax.legend(fontsize=7, title="x: not converged", title_fontsize=7)
+    fig.suptitle(f"study {study.name}: {study.n} runs of {exp}, seed {study.seed}")
     fig.tight_layout()
     try:
         _write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", metadata=PNG_TEXT))
@@ -83,15 +77,32 @@ def _rates(ax, df: pd.DataFrame, study: Study, factor, colours: dict[str, str]) 
             centres, table[(f"s_{features}", "reach %")], marker="s", ls="--", mfc="none",
             color=colours[features], label=f"s_{features} within 1 mm, 0.1 deg",
         )  # fmt: skip
+    refused = table[(f"s_{study.features[0]}", "refused %")]  # the same for every set
+    if (refused > 0).any():
+        ax.plot(centres, refused, ls=":", marker="v", color="k", label="refused (cannot start)")
     ax.set_ylim(-2, 102)
     ax.set_ylabel("runs (%)")
     ax.legend(fontsize=8)
 
 
-def _reference(ax, df: pd.DataFrame, name: str, features: str, colour: str, exp: str) -> None:
+def _runs(
+    ax, df: pd.DataFrame, x: str, features: str, y: str, scale: float, colour: str, label: str
+) -> None:
+    """Every drawn run of ``features`` that started: converged as dots, the others as x."""
+    runs = drawn(df)
+    runs = runs[(runs["features"] == features) & (runs["outcome"] != REFUSED)]
+    ok = runs["outcome"] == Status.CONVERGED
+    ax.scatter(runs[x][ok], scale * runs[y][ok], s=8, color=colour, label=label)
+    ax.scatter(runs[x][~ok], scale * runs[y][~ok], s=14, marker="x", color=colour)
+
+
+def _reference(
+    ax, df: pd.DataFrame, x: str, features: str, y: str, scale: float, colour: str, exp: str
+) -> None:
+    """The reference run (the base as it is) as a star."""
     ref = df[(df["run"] == REFERENCE_RUN) & (df["features"] == features)]
-    if len(ref) and ref["outcome"].iloc[0] == Status.CONVERGED:
+    if len(ref) and ref["outcome"].iloc[0] != REFUSED:
         ax.scatter(
-            ref[name], 1e3 * ref[VELOCITY], s=180, marker="*", color=colour, edgecolor="k",
+            ref[x], scale * ref[y], s=180, marker="*", color=colour, edgecolor="k",
             zorder=5, label=f"{exp} as it is, s_{features}",
         )  # fmt: skip

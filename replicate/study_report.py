@@ -154,8 +154,8 @@ def within(df: pd.DataFrame) -> pd.Series:
 
 def by_bin(df: pd.DataFrame, study: Study, factor: Factor) -> pd.DataFrame:
     """Per bin of ``factor`` and feature set: the runs, the converged share (%), the share
-    within 1 mm and 0.1 deg of the desired pose (%), the median final pose error (mm, deg)
-    and the median smooth max |v| (mm/s)."""
+    within 1 mm and 0.1 deg of the desired pose (%), the refused share (%), the median
+    final pose error (mm, deg) and the median smooth max |v| (mm/s)."""
     df = drawn(df).assign(reached=lambda d: within(d).astype(float))
     e = edges(factor)
     bins = pd.cut(df[factor.name], e, include_lowest=True)
@@ -168,6 +168,7 @@ def by_bin(df: pd.DataFrame, study: Study, factor: Factor) -> pd.DataFrame:
                 "runs": g.size(),
                 "conv %": g["outcome"].apply(lambda s: 100 * (s == Status.CONVERGED).mean()),
                 "reach %": g["reached"].mean() * 100,
+                "refused %": g["outcome"].apply(lambda s: 100 * (s == REFUSED).mean()),
                 "err mm": g["final_translation_mm"].median(),
                 "err deg": g["final_rotation_deg"].median(),
                 "|v| mm/s": g[VELOCITY].median() * 1e3,
