@@ -143,7 +143,8 @@ def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpe
                     f"{table.where}: unknown claim {str(kind_name)[:40]!r}; name one of "
                     f"{', '.join(CLAIMS.names())}, or give its kind"
                 )
-            table.choice("kind", CLAIMS.names(), name)  # a second claim of a kind: its kind
+            if "kind" in table.data:  # a second claim of a kind, under its own name
+                table.choice("kind", CLAIMS.names())
             kind = CLAIMS[kind_name]
             spec = kind.read(table)
             for other in kind.needs_sets:

@@ -29,6 +29,7 @@ from replicate.faults import Faults
 from replicate.features import FEATURE_SETS
 from replicate.geometry import Array, inverse, transform_points
 from replicate.platforms import PLATFORMS
+from replicate.robots import ROBOTS
 from replicate.stopping import Stop
 
 EXPERIMENTS_DIR = shipped.EXPERIMENTS_DIR
@@ -266,7 +267,8 @@ def available(robot: str | None = None) -> list[Path]:
 
 def robots_shipped() -> list[str]:
     """The robots that have the robot experiments shipped for them."""
-    return [DEFAULT_ROBOT, *sorted(p.name for p in EXPERIMENTS_DIR.iterdir() if p.is_dir())]
+    folders = (p.name for p in EXPERIMENTS_DIR.iterdir() if p.is_dir() and p.name in ROBOTS)
+    return [DEFAULT_ROBOT, *sorted(folders)]  # experiments/studies/ holds studies, not robots
 
 
 def resolve(name: str, robot: str | None = None) -> Experiment:

@@ -7,10 +7,11 @@ default as the readers check them: the table is generated from the readers thems
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 
-from replicate.experiments import EXPERIMENTS_DIR, parse
+from replicate.experiments import available, parse, robots_shipped
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "experiment-format.md"
 BEGIN, END = "<!-- ranges: begin -->", "<!-- ranges: end -->"
@@ -22,15 +23,19 @@ FAULTS = {  # optional sections no shipped file has, read too so that their keys
 
 
 def table() -> str:
-    """The markdown table of every key the readers read from the shipped experiments."""
+    """The markdown table of every key the readers read from the shipped experiments (a
+    claim's keys once, whatever feature set it is stated for)."""
     ranges: dict[str, tuple[str, str, str]] = {}
-    for path in sorted(EXPERIMENTS_DIR.rglob("*.toml")):
+    for path in (path for robot in robots_shipped() for path in available(robot)):
         data = tomllib.loads(path.read_text())
         if data["platform"] == "arm":
             data["faults"] = FAULTS
         parse(data, str(path), ranges)
+    keys = {
+        re.sub(r"^paper\.claims\.[^.]+\.", "paper.claims.<set>.", k): v for k, v in ranges.items()
+    }
     rows = [f"| `{key}` | {kind} | {bounds} | {default} |" for key, (kind, bounds, default) in
-            sorted(ranges.items())]  # fmt: skip
+            sorted(keys.items())]  # fmt: skip
     return "\n".join(["| key | type | range | default |", "|---|---|---|---|", *rows])
 
 
