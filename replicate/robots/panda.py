@@ -189,8 +189,11 @@ def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
     ``|v_e| / s_6``, unbounded), ``|v_e| / (2 epsilon)`` at a singularity.
 
     The numbers. epsilon = 0.05, half the smallest s_6 met along the five robot experiments
-    (0.107, B2), so that they run undamped, with the twist as commanded; the joint rates are
-    then at most 20 times the twist anywhere. NULL_SPACE_GAIN k0 = 6 rad^2/s: at a limit
+    as first placed (0.107, B2, the camera 0.05-0.5 m above the base), so that they ran
+    undamped, with the twist as commanded; the joint rates are then at most 20 times the
+    twist anywhere. In the geometry shipped now (the camera 0.4-0.6 m above the base for
+    B1-B4) B2's and B4's starts come to s_6 = 0.046 and 0.047, lightly damped for their
+    first steps (the twist 15 % short along the least-conditioned direction there). NULL_SPACE_GAIN k0 = 6 rad^2/s: at a limit
     a joint is drawn back at ``k0 rho / (q_max - q_min)`` before projection, 0.2 rad/s for
     joint 4 (the narrowest range, 3.0 rad) to 0.1 rad/s for joint 1 (5.8 rad), a tenth of the
     joint speed limits (2.175 rad/s for joints 1-4), with the time constant
@@ -201,7 +204,7 @@ def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
     step, which re-samples the rendering's noise after the camera has converged (measured:
     with such a term, k0 = 10, and TinyRenderer, B5's image error wandered near 1e-4, ten
     times the stopping tolerance, for 350 periods). The five robot
-    experiments stay 56 deg or more from every limit: they run with the minimum-norm
+    experiments stay 42 deg or more from every limit: they run with the minimum-norm
     solution alone, as a 6-joint arm would."""
     U, s, Vt = np.linalg.svd(eJe(PANDA, q))
     damping = DAMPING_MAX**2 * max(0.0, 1.0 - (s[-1] / SIGMA_DAMPED) ** 2)
