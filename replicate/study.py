@@ -36,6 +36,7 @@ from __future__ import annotations
 import json
 import math
 import tempfile
+import threading
 import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, replace
@@ -344,6 +345,7 @@ def run_one(exp: Experiment, study: Study, task: Task, logs: Path | None) -> dic
     from replicate.analysis.metrics import analyze
     from replicate.runner import run
 
+    _thread_lock_for_tqdm()
     d = draw(study, task.run) if task.run != REFERENCE_RUN else Draw({}, {}, exp.seed)
     factors = base_factors(exp, study) if task.run == REFERENCE_RUN else d.values
     head = {"run": task.run, "features": task.features, **factors}
@@ -361,6 +363,16 @@ def run_one(exp: Experiment, study: Study, task: Task, logs: Path | None) -> dic
         | {"outcome": row["outcome"], "reason": summary.reason}
         | {key: row[key] for key in METRICS}
     )
+
+
+def _thread_lock_for_tqdm() -> None:
+    """runner.run's (disabled) progress bar with a thread lock: tqdm's default one holds a
+    multiprocessing semaphore, which a worker killed by a stopped study would leave to the
+    resource tracker (a warning on exit)."""
+    from tqdm import tqdm
+
+    if not hasattr(tqdm, "_lock"):
+        tqdm.set_lock(threading.RLock())
 
 
 @dataclass(frozen=True)

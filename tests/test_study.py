@@ -108,7 +108,7 @@ def test_resume_after_sigint_gives_the_uninterrupted_table(
     first.send_signal(signal.SIGINT)
     _, err = first.communicate(timeout=60)
     assert first.returncode == 130, err
-    assert not out.exists() and "--resume" in err
+    assert not out.exists() and "--resume" in err and err.count("\n") == 1, err  # no warning
     done = len(partial.read_bytes().splitlines()) - 1
     assert 1 <= done < 6
     again = _study(str(tiny), "--out", str(out), cwd=tmp_path)  # without --resume: refused
