@@ -193,10 +193,11 @@ def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
     undamped, with the twist as commanded; the joint rates are then at most 20 times the
     twist anywhere. In the geometry shipped now (the camera 0.4-0.6 m above the base for
     B1-B4) B2's and B4's starts come to s_6 = 0.046 and 0.047, lightly damped for their
-    first steps (the twist 15 % short along the least-conditioned direction there). NULL_SPACE_GAIN k0 = 6 rad^2/s: at a limit
-    a joint is drawn back at ``k0 rho / (q_max - q_min)`` before projection, 0.2 rad/s for
-    joint 4 (the narrowest range, 3.0 rad) to 0.1 rad/s for joint 1 (5.8 rad), a tenth of the
-    joint speed limits (2.175 rad/s for joints 1-4), with the time constant
+    first steps (the twist 15 % short along the least-conditioned direction there).
+    NULL_SPACE_GAIN k0 = 6 rad^2/s: at a limit a joint is drawn back at
+    ``k0 rho / (q_max - q_min)`` before projection, 0.2 rad/s for joint 4 (the narrowest
+    range, 3.0 rad) to 0.1 rad/s for joint 1 (5.8 rad), a tenth of the joint speed limits
+    (2.175 rad/s for joints 1-4), with the time constant
     ``(q_max - q_min)^2 / k0`` of a joint alone, 1.5 s to 5.6 s, no faster than the servo's
     1 s. The term acts only within rho of a limit (17 deg for joint 4, 33 deg for joint 1):
     a null-space motion that never stops (the gradient of a cost centred mid-range, as
