@@ -17,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.image
+import numpy as np
 import pytest
 from helpers import replicate
 from synthetic import CAMERA, perspective, synthetic_log, unit_vectors
@@ -87,6 +88,42 @@ def test_report_states_a_verdict_for_every_claim(report):
     claims = sum(len(n) for exp in EXPERIMENTS for n in exp.paper.claims.values())
     assert len(verdicts) == 2 * claims  # the summary table and the sections
     assert "none" not in verdicts  # every shipped claim has a check
+
+
+def claim_row(page: str, experiment: str, features: str, name: str) -> tuple[str, str]:
+    """(measured, verdict) of a claim in an experiment's section of the page."""
+    body = sections(page)[experiment]
+    found = re.search(rf"<td>s_{features}</td><td>{name}</td><td>[^<]*</td><td>([^<]*)</td>"
+                      r'<td class="(\w+)">', body)  # fmt: skip
+    assert found, (experiment, features, name)
+    return html.unescape(found.group(1)), found.group(2)
+
+
+def test_the_claim_table_matches_the_logs(report, all_logs):
+    """Claims' figures recomputed from the logs' raw messages, without the analysis: A1's
+    largest translational velocity, A6's first cond(L_v), B1's final pose error, B2's
+    largest image-path deviation (the distance of each pixel to its path's chord)."""
+    servo = read_messages(all_logs / "A1-sp.mcap", "/servo")
+    v = max(float(np.linalg.norm(m["v"][:3])) for m in servo)
+    measured, verdict = claim_row(report, "A1", "sp", "rotation_only")
+    assert measured == f"max |v| = {v:.3g} m/s" and verdict == ("pass" if v < 1e-9 else "fail")
+    cond = read_messages(all_logs / "A6-sp.mcap", "/servo")[0]["cond_Lv"]
+    assert claim_row(report, "A6", "sp", "cond_at_start") == (
+        f"cond(L_v) = {cond:.4g} at step 0",
+        "pass" if abs(cond / 70 - 1) <= 0.2 else "fail",
+    )
+    last = read_messages(all_logs / "B1-sp.mcap", "/camera_pose")[-1]
+    mm, deg = 1e3 * np.linalg.norm(last["translation"]), np.degrees(np.linalg.norm(last["theta_u"]))
+    measured, _ = claim_row(report, "B1", "sp", "converges")
+    assert measured.endswith(f"{mm:.4g} mm, {deg:.4g} deg from c*")
+    pixels = np.array([m["pixels"] for m in read_messages(all_logs / "B2-sp.mcap", "/points")])
+    worst = 0.0
+    for path in pixels.transpose(1, 0, 2):  # each point's pixels: their distance to the chord
+        a, ab = path[0], path[-1] - path[0]
+        along = np.clip((path - a) @ ab / (ab @ ab), 0.0, 1.0)
+        worst = max(worst, float(np.linalg.norm(path - a - along[:, None] * ab, axis=1).max()))
+    measured, _ = claim_row(report, "B2", "sp", "straight_image_paths")
+    assert measured.startswith(f"{worst:.2f} px")
 
 
 def test_report_runs_the_experiments_it_is_given(tmp_path):
