@@ -47,7 +47,7 @@ import numpy as np
 
 from replicate.config import ExperimentError, Pose, Table
 from replicate.errors import UsageError
-from replicate.experiments import MAX_FILE_BYTES, NAME, Experiment, resolve
+from replicate.experiments import EXPERIMENTS_DIR, MAX_FILE_BYTES, NAME, Experiment, resolve
 from replicate.features import FEATURE_SETS
 from replicate.geometry import Array, inverse, pose, theta_u
 from replicate.platforms import PLATFORMS
@@ -201,6 +201,21 @@ def _name(t: Table) -> str:
     if not NAME.fullmatch(name) or ".." in name:
         raise ExperimentError(f"name: {name[:64]!r} is not a plain name (letters, digits, _-.)")
     return name
+
+
+STUDIES_DIR = EXPERIMENTS_DIR / "studies"
+
+
+def find(name: str) -> Path:
+    """A study file by path, or a shipped study by name (``hand_eye_B1``)."""
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    shipped = STUDIES_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    names = ", ".join(p.stem for p in sorted(STUDIES_DIR.glob("*.toml")))
+    raise ExperimentError(f"unknown study {name!r}; choose one of {names} or a .toml file")
 
 
 def load(path: Path) -> Study:

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 from replicate.cli import Interrupts, with_renderer, workers
 from replicate.errors import UsageError
 from replicate.renderers import RENDERERS
-from replicate.study import MAX_RUNS, base_experiment, complete, load, run_study, tasks
+from replicate.study import MAX_RUNS, base_experiment, complete, find, load, run_study, tasks
 from replicate.sweep import DEFAULT_CONNECT_TIMEOUT_S, MAX_CONNECT_TIMEOUT_S
 from replicate.sweep_cli import _runner, _scheduler
 
@@ -45,7 +45,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         return 0
     if args.study is None:
         raise UsageError("give a study file (replicate study STUDY.toml), or --summary TABLE")
-    source = Path(args.study)
+    source = find(args.study)
     study = load(source).with_options(args.n, args.seed)
     scheduler = _scheduler(args)
     exp = with_renderer(base_experiment(study, source.parent), args.renderer)
@@ -85,7 +85,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         _report(df, study, exp, out)
         partial.unlink()
     count = args.workers or os.cpu_count() or 1
-    where = f"on {count} local workers" if scheduler is None else f"on {scheduler.address}"
+    local = f"on {count} local worker{'s' * (count > 1)}"
+    where = local if scheduler is None else f"on {scheduler.address}"
     per_run = f" ({elapsed / ran:.2f} s per run, overall)" if ran else ""
     print(f"\n{ran} runs in {elapsed:.1f} s {where}{per_run}")
     return 0 if interrupts.received is None else 128 + interrupts.received
@@ -138,7 +139,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run and set, a PNG figure beside it and a summary (docs/studies.md). Ctrl-C or "
         "SIGTERM stops it, keeping the runs finished for --resume.",
     )
-    p.add_argument("study", nargs="?", help="a study file (experiments/studies/*.toml)")
+    p.add_argument(
+        "study", nargs="?", help="a study file, or a shipped study by name (hand_eye_B1, noise_B4, "
+        "initial_pose_B4: experiments/studies/)",
+    )  # fmt: skip
     p.add_argument("--n", type=int, help=f"runs, 1 to {MAX_RUNS:,} (default: the file's)")
     p.add_argument("--seed", type=int, help="seed of the draws, 0 to 2**63-1 (default: the file's)")
     p.add_argument(
