@@ -15,7 +15,8 @@ def test_list_prints_one_line_per_experiment():
     result = replicate("list")
     assert result.returncode == 0
     rows = [line.split()[:2] for line in result.stdout.splitlines()]
-    shipped = sorted(EXPERIMENTS_DIR.glob("*.toml")) + sorted(EXPERIMENTS_DIR.glob("*/*.toml"))
+    robots = [p for p in EXPERIMENTS_DIR.glob("*/*.toml") if p.parent.name != "studies"]
+    shipped = sorted(EXPERIMENTS_DIR.glob("*.toml")) + sorted(robots)
     assert [name for name, _ in rows] == [load(p).name for p in shipped]
     assert {"A1", "A7"} <= {name for name, _ in rows}
     assert {where for _, where in rows} == {"free_camera", "viper850", "panda"}
