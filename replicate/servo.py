@@ -22,7 +22,7 @@ from replicate.channels import CHANNELS, Step
 from replicate.control import Control, ControlLaw, saturate
 from replicate.geometry import Array, pose_error
 from replicate.log import Recorder
-from replicate.platforms.base import Observation, Platform
+from replicate.platforms.base import Observation, Platform, logs_image
 from replicate.sensing import LostFeature, Measurement, Sensor
 from replicate.status import Status, final_status
 from replicate.stopping import CODES, RUNNING, Stop, reason, stopping_rule
@@ -140,12 +140,11 @@ def servo(
             status = final_status(status, translation, np.degrees(rotation))
         max_v = max(max_v, float(np.linalg.norm(v[:3])))
         max_w = max(max_w, float(np.linalg.norm(v[3:])))
-        every = platform.image_every
         step = Step(
             t=k * control.dt, k=k, obs=obs, meas=meas, features=law.features,
             camera=sensor.camera, s=None if m is None else m.s, e=None if m is None else m.e,
             v=v, cond_Lv=None if m is None else m.cond_Lv, saturated=saturated, status=status,
-            image=obs.image if every and k % every == 0 else None,
+            image=obs.image if logs_image(platform.image_every, k) else None,
         )  # fmt: skip
         _log(recorder, channels, step)
         if on_step is not None:

@@ -294,3 +294,32 @@ def test_a_fork_falls_back_instead_of_hanging(client):
     os.waitpid(pid, 0)
     assert os.read(read, 100).decode() == "True True"
     os.close(read)
+
+
+@needs_gl
+@pytest.mark.parametrize("kind", ["gl", "tiny"])
+def test_dots_only_draws_what_the_detector_reads(client, kind):
+    """An image that is not logged is drawn around the dark shapes alone (``dots_only``):
+    the dots come out where the whole image has them, the rest is empty space. Within
+    0.01 px, not exactly: the dots' windows project through other cropped cameras than the
+    plate's, and a coverage sample on a disc's rim may fall the other way. One of a pixel's
+    16 samples (2x, 4x MSAA) on the rim of a disc of radius r = 6 px moves its centroid by
+    about (1/16) r / (pi r^2) = 0.003 px: the bound is three such flips on one disc."""
+    from test_rendering import looking_at_target
+
+    from replicate.rendering.perspective import PerspectiveRenderer
+
+    renderer = (
+        gl_module.GLRenderer(PERSPECTIVE) if kind == "gl" else PerspectiveRenderer(PERSPECTIVE)
+    )
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(20):
+        wMc = wMo @ looking_at_target(rng)
+        whole, dots = renderer.render(client, wMc), renderer.render(client, wMc, dots_only=True)
+        a, b = detect_dots(whole, 4, 5000), detect_dots(dots, 4, 5000)
+        assert len(a.centroids) == len(b.centroids) == 4
+        worst = max(worst, float(np.abs(a.centroids - b.centroids).max()))
+        assert np.count_nonzero(dots == 255) > 0.9 * dots.size  # the plate is not drawn
+    print(f"{kind}: dots_only against the whole image, largest centroid difference {worst:.2g} px")
+    assert worst < 0.01

@@ -28,7 +28,7 @@ from replicate.bullet import connect, p
 from replicate.config import ExperimentError
 from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
-from replicate.platforms.base import Built, Observation
+from replicate.platforms.base import Built, Observation, logs_image
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
 from replicate.robots import ROBOTS
 from replicate.robots.base import twist_transform
@@ -117,11 +117,13 @@ class Arm:
         M[:3, 3] = state[4]
         return M
 
-    def _observation(self, fMc: Array, telemetry: dict[str, Any]) -> Observation:
+    def _observation(
+        self, fMc: Array, telemetry: dict[str, Any], dots_only: bool = False
+    ) -> Observation:
         return Observation(
             cdMc=inverse(self.fMcd) @ fMc,
             points_c=transform_points(inverse(fMc) @ self.fMo, self.oP),
-            image=self.renderer.render(self.client, fMc),
+            image=self.renderer.render(self.client, fMc, dots_only=dots_only),
             telemetry=telemetry,
         )
 
@@ -138,7 +140,8 @@ class Arm:
         fMe = self.fMe()
         fMc = fMe @ self.eMc
         telemetry = self._telemetry(self.k * self.dt, q, dq, fMe)
-        obs = self._observation(fMc, telemetry)
+        # an image that is not logged is drawn only where the dot detector reads it
+        obs = self._observation(fMc, telemetry, not logs_image(self.image_every, self.k))
         obs.stop = self._joint_limit(q)
         return obs
 

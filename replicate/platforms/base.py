@@ -31,6 +31,11 @@ class Observation:
     """(status, reason) when the platform cannot go on (a joint at its limit)."""
 
 
+def logs_image(image_every: int, k: int) -> bool:
+    """Whether step k logs its rendered image on /image (every ``image_every``-th; 0: none)."""
+    return bool(image_every) and k % image_every == 0
+
+
 class Platform(Protocol):
     """A camera that moves: the free-flying camera or the camera on the arm."""
 

@@ -41,7 +41,10 @@ class Renderer(Protocol):
 
     camera: CameraModel
 
-    def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]: ...
+    def render(self, client: int, wMc: ArrayLike, dots_only: bool = False) -> NDArray[np.uint8]:
+        """The image seen from ``wMc``; ``dots_only``: an image in which only what the dot
+        detector reads is drawn (for an image that is not logged)."""
+        ...
 
 
 def renderer_for(camera: CameraModel, supersampling: int = 2, kind: str = "auto") -> Renderer:

@@ -154,8 +154,10 @@ class FisheyeRenderer:
             windows.append(seen_windows(renderer.camera, corners_f, self.near, self.far))
         return windows
 
-    def render(self, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
-        """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame)."""
+    def render(self, client: int, wMc: ArrayLike, dots_only: bool = False) -> NDArray[np.uint8]:
+        """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame).
+        ``dots_only`` draws it whole all the same: a margin in the fish-eye's pixels is no fixed
+        margin in a face's, so its faces' windows are not cut to the dots."""
         wMc = np.asarray(wMc, dtype=float)
         atlas = self._atlas
         for x, y, w, h in self._drawn:  # empty again what the last frame drew

@@ -249,12 +249,13 @@ class GLRenderer:
         return context()
 
     def render(
-        self, client: int, wMc: ArrayLike, window: Window | None = None
+        self, client: int, wMc: ArrayLike, window: Window | None = None, dots_only: bool = False
     ) -> NDArray[np.uint8]:
         """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame);
-        with ``window`` (x, y, width, height), only that part of it."""
+        with ``window`` (x, y, width, height), only that part of it; with ``dots_only``, only
+        around the dots (``seen_part``)."""
         if window is None:
-            return seen_part(self, client, wMc)
+            return seen_part(self, client, wMc, dots_only)
         _, _, w, h = window
         k, camera = self.supersampling, self.camera
         fine = supersampled(cropped(camera, window), k)

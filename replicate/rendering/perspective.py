@@ -61,6 +61,11 @@ Window = tuple[int, int, int, int]
 
 SEEN_MARGIN = 1
 """Pixels added around the rectangle that bounds the shapes a camera sees."""
+DOT_MARGIN = 6
+"""Pixels added around a dark shape's rectangle when only the dots are drawn
+(``dots_only``): the dot detector reads a region 2 px and a background ring 2 px more
+around each blob (``replicate.vision.detect_dots``), the blob reaches a pixel beyond the
+shape's rectangle where the edge is anti-aliased, and one more for rounding."""
 
 
 class WindowRenderer(Protocol):
@@ -72,7 +77,7 @@ class WindowRenderer(Protocol):
     far: float
 
     def render(
-        self, client: int, wMc: ArrayLike, window: Window | None = None
+        self, client: int, wMc: ArrayLike, window: Window | None = None, dots_only: bool = False
     ) -> NDArray[np.uint8]: ...
 
 
@@ -122,10 +127,12 @@ def cropped(camera: CameraModel, window: Window) -> CameraModel:
     return replace(camera, u0=camera.u0 - x, v0=camera.v0 - y, width=w, height=h)
 
 
-def seen_windows(camera: CameraModel, corners: Array, near: float, far: float) -> list[Window]:
+def seen_windows(
+    camera: CameraModel, corners: Array, near: float, far: float, margin: int = SEEN_MARGIN
+) -> list[Window]:
     """The rectangles of ``camera``'s image that bound the boxes whose corners (n, 8, 3) are
-    given in its frame (module docstring), each grown by ``SEEN_MARGIN``, those that overlap
-    merged into the rectangle that bounds them; none when it sees no box."""
+    given in its frame (module docstring), each grown by ``margin`` pixels, those that
+    overlap merged into the rectangle that bounds them; none when it sees no box."""
     X, Y, Z = corners[..., 0], corners[..., 1], corners[..., 2]
     inside = [  # >= 0 inside each plane of the frustum of pixels [-1/2, W - 1/2] x [-1/2, H - 1/2]
         camera.fu * X + (camera.u0 + 0.5) * Z,
@@ -142,8 +149,8 @@ def seen_windows(camera: CameraModel, corners: Array, near: float, far: float) -
     boxes = []
     for box in corners[seen]:
         uv = camera.project(box)
-        lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - SEEN_MARGIN, 0)
-        hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + SEEN_MARGIN + 1, size)
+        lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - margin, 0)
+        hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + margin + 1, size)
         boxes.append((*lo.astype(int).tolist(), *hi.astype(int).tolist()))
     return [(x0, y0, x1 - x0, y1 - y0) for x0, y0, x1, y1 in merged_boxes(boxes)]
 
@@ -165,13 +172,23 @@ def merged_boxes(boxes: list[tuple[int, ...]]) -> list[tuple[int, ...]]:
     return boxes
 
 
-def seen_part(renderer: WindowRenderer, client: int, wMc: ArrayLike) -> NDArray[np.uint8]:
+def seen_part(
+    renderer: WindowRenderer, client: int, wMc: ArrayLike, dots_only: bool = False
+) -> NDArray[np.uint8]:
     """The whole image of a renderer, rendered over its ``seen_windows`` alone, the rest
-    empty space."""
+    empty space; with ``dots_only``, over the windows of the dark shapes alone (the dots,
+    ``Scene.dark``), each grown by ``DOT_MARGIN``: every shape is drawn in them, so that what
+    the dot detector reads is the whole image's, and the rest (the plate's white beyond the
+    dots) is left empty. For the images that are not logged."""
     camera = renderer.camera
-    corners_c = transform_points(inverse(wMc), scene_of(client).corners_w(client))
+    scene = scene_of(client)
+    corners_w = scene.corners_w(client)
+    if dots_only:
+        corners_w = corners_w[scene.dark]
+    corners_c = transform_points(inverse(wMc), corners_w)
     image = np.full((camera.height, camera.width), BACKGROUND, dtype=np.uint8)
-    for window in seen_windows(camera, corners_c, renderer.near, renderer.far):
+    margin = DOT_MARGIN if dots_only else SEEN_MARGIN
+    for window in seen_windows(camera, corners_c, renderer.near, renderer.far, margin):
         x, y, w, h = window
         image[y : y + h, x : x + w] = renderer.render(client, wMc, window)
     return image
@@ -195,12 +212,13 @@ class PerspectiveRenderer:
         self.near, self.far = near, far
 
     def render(
-        self, client: int, wMc: ArrayLike, window: Window | None = None
+        self, client: int, wMc: ArrayLike, window: Window | None = None, dots_only: bool = False
     ) -> NDArray[np.uint8]:
         """The image (height x width, uint8) seen from the camera pose ``wMc`` (world frame);
-        with ``window``, only that part of it."""
+        with ``window``, only that part of it; with ``dots_only``, only around the dots
+        (``seen_part``)."""
         if window is None:
-            return seen_part(self, client, wMc)
+            return seen_part(self, client, wMc, dots_only)
         camera = cropped(self.camera, window)
         fine = supersampled(camera, self.supersampling)
         projection = projection_matrix(fine, self.near, self.far, TINY_RENDERER_OFFSET)

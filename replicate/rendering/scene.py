@@ -55,6 +55,17 @@ class VisualShape:
         object.__setattr__(self, "corners_v", corners)
 
 
+DARK_GREY = 0.5
+"""A shape whose colour's grey (0.299 r + 0.587 g + 0.114 b) is below this renders darker
+than 128 however it is lit (ambient plus diffuse at most 1): a blob for the dot detector
+(``replicate.vision.detect_dots``, threshold 128); the lighter ones (the plate, the arm's
+links) never are."""
+
+
+def _grey(rgba: tuple[float, ...]) -> float:
+    return 0.299 * rgba[0] + 0.587 * rgba[1] + 0.114 * rgba[2]
+
+
 def _matrix(position: tuple[float, ...], quaternion: tuple[float, ...]) -> Array:
     """aMb from b's origin in a and the quaternion (x, y, z, w) of aRb."""
     M = np.eye(4)
@@ -72,6 +83,8 @@ class Scene:
         self.shapes: list[VisualShape] = []
         self.corners = np.zeros((0, 8, 3))
         """The corners (n, 8, 3) of the shapes' bounding boxes, each in its visual frame."""
+        self.dark = np.zeros(0, dtype=bool)
+        """The shapes the dot detector sees: whose grey, lit at its brightest, is dark."""
 
     def update(self, client: int) -> bool:
         """Reads the client's visual shapes; whether they changed since the last call."""
@@ -92,6 +105,7 @@ class Scene:
             if s[2] != p.GEOM_PLANE
         ]
         self.corners = np.array([s.corners_v for s in self.shapes]).reshape(-1, 8, 3)
+        self.dark = np.array([_grey(s.rgba) < DARK_GREY for s in self.shapes], dtype=bool)
         return True
 
     def poses(self, client: int) -> Array:
