@@ -17,7 +17,7 @@ def subcommands() -> dict[str, argparse.ArgumentParser]:
 
 
 def test_the_subcommands_are_the_documented_ones():
-    assert set(subcommands()) == {"run", "list", "analyze", "plot", "report", "sweep"}
+    assert set(subcommands()) == {"run", "list", "analyze", "plot", "report", "sweep", "study"}
 
 
 @pytest.mark.parametrize("name", sorted(subcommands()))
