@@ -110,11 +110,14 @@ for _name, _where in {
 
 
 def exact_hand_eye(exp: Experiment) -> Experiment:
-    """The experiment with the controller believing the true camera mounting."""
+    """The experiment with the controller believing the true camera mounting. It logs no
+    images: the claims read its velocities, poses and points, and an image that is not
+    logged is drawn only around the dots (``replicate.rendering``'s ``dots_only``)."""
     config = exp.platform_config
     if not hasattr(config, "believed_eMc"):
         raise ExperimentError(f"{exp.name}: the exact_eMc variant needs a robot experiment")
-    return replace(exp, platform_config=replace(config, believed_eMc=config.true_eMc))
+    exact = replace(config, believed_eMc=config.true_eMc, image_every=0)
+    return replace(exp, platform_config=exact)
 
 
 VARIANTS: dict[str, Callable[[Experiment], Experiment]] = {"exact_eMc": exact_hand_eye}
