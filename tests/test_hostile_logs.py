@@ -352,8 +352,11 @@ def non_finite(value: float | None, every: int = 3) -> Callable[[str, dict], dic
     return change
 
 
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, None], ids=str)
-def test_nan_infinity_and_null_are_analysed_and_plotted_without_a_warning(tmp_path, value):
+NON_FINITE = [math.nan, math.inf, -math.inf, None]
+
+
+@pytest.mark.parametrize("value", NON_FINITE, ids=str)
+def test_nan_infinity_and_null_are_analysed_without_a_warning(tmp_path, value):
     """null is what replicate writes for a non-finite number; NaN and Infinity tokens are
     in older logs (Python's json wrote them), and read as before."""
     base = synthetic_log(tmp_path / "S-pp.mcap", PP, perspective, cond_Lv=True)
@@ -362,12 +365,23 @@ def test_nan_infinity_and_null_are_analysed_and_plotted_without_a_warning(tmp_pa
     assert servo["vx"].isna().sum() + (servo["vx"].abs() == math.inf).sum() == 4
     row = analyze(load_log(path))
     assert math.isfinite(row["max_v_m_s"]) and row["outcome"] == "converged"
+
+
+def test_non_finite_values_are_analysed_and_plotted_by_the_commands(tmp_path):
+    """The four kinds of non-finite value, one log each (a few of their steps), and a log
+    that has nothing else: `analyze` and `plot` say nothing on stderr (one command for all
+    the logs: each command is an interpreter's start)."""
+    base = synthetic_log(tmp_path / "S-pp.mcap", PP, perspective, cond_Lv=True)
+    odd = [rewritten(base, tmp_path / f"S-odd{i}.mcap", message=non_finite(value))
+           for i, value in enumerate(NON_FINITE)]  # fmt: skip
+    nothing = [rewritten(base, tmp_path / f"T-none{i}.mcap", message=non_finite(value, every=1))
+               for i, value in enumerate(NON_FINITE)]  # fmt: skip
     for command in (["analyze"], ["plot", "--out", str(tmp_path / "figures")]):
-        result = replicate(*command, str(path), str(base))
+        result = replicate(*command, *map(str, odd), str(base))
         assert result.returncode == 0 and result.stderr == "", result.stderr
-    assert len(list((tmp_path / "figures").glob("S-odd-*.png"))) == 5
-    nothing = rewritten(base, tmp_path / "T-pp.mcap", message=non_finite(value, every=1))
-    result = replicate("plot", str(nothing), "--out", str(tmp_path / "none"))
+    for i in range(len(NON_FINITE)):
+        assert len(list((tmp_path / "figures").glob(f"S-odd{i}-*.png"))) == 5
+    result = replicate("plot", *map(str, nothing), "--out", str(tmp_path / "none"))
     assert result.returncode == 0 and result.stderr == "", result.stderr
 
 

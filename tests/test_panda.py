@@ -376,8 +376,9 @@ def panda_run(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.mark.parametrize(
     "name",
-    [  # B2-B4 in the slow set (pytest -m slow): CI's 8 minutes hold B1 and B5
-        name if name in ("B1", "B5") else pytest.param(name, marks=pytest.mark.slow)
+    [  # B2-B5 in the slow set (pytest -m slow): CI's 8 minutes hold B1 (the Viper's B5
+        # runs the fish-eye in CI)
+        name if name == "B1" else pytest.param(name, marks=pytest.mark.slow)
         for name in PANDA_EXPERIMENTS
     ],
 )

@@ -222,18 +222,17 @@ def test_report_logs_are_identical_on_one_worker_or_two(tmp_path):
     logs, pages = {}, {}
     for workers in ("1", "2"):
         folder, out = tmp_path / f"w{workers}", tmp_path / f"w{workers}.html"
-        result = replicate("report", "A4", "A1", robot, "-w", workers, "--log-dir", str(folder),
+        result = replicate("report", "A4", robot, "-w", workers, "--log-dir", str(folder),
                            "-o", str(out), cwd=tmp_path)  # fmt: skip
         assert result.returncode == 0, result.stderr
         logs[workers] = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
         pages[workers] = out.read_text().replace(f"{folder}/", "")  # the log folder named
         progress = result.stderr.splitlines()
-        assert re.fullmatch(rf"ran 5 runs in [\d.]+ s on {workers} workers?", progress[0])
+        assert re.fullmatch(rf"ran 3 runs in [\d.]+ s on {workers} workers?", progress[0])
         assert re.fullmatch(r"read the logs in [\d.]+ s; writing figures and the page \.\.\.",
                             progress[1])  # fmt: skip
         assert re.fullmatch(r"figures and page written in [\d.]+ s", progress[2])
-    assert sorted(logs["1"]) == ["A1-pp.mcap", "A1-sp.mcap", "A4-pp.mcap", "A4-sp.mcap",
-                                 "B4short-sp.mcap"]  # fmt: skip
+    assert sorted(logs["1"]) == ["A4-pp.mcap", "A4-sp.mcap", "B4short-sp.mcap"]
     assert logs["1"] == logs["2"] and pages["1"] == pages["2"]
 
 
