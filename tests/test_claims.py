@@ -109,6 +109,8 @@ def report(folder, tmp_path, *options) -> int:
 
 
 def test_report_strict_exits_1_on_a_log_that_breaks_a_claim(a1_logs, tmp_path, capsys):
+    """0 while every claim passes, 1 once one fails; without --strict a failing claim is a
+    result, exit 0 (the report test of the shipped experiments, 5 claims failing)."""
     assert report(a1_logs, tmp_path, "--strict") == 0
     assert capsys.readouterr().out.splitlines()[-1] == "9 of 9 claims pass"
     log = a1_logs / "A1-sp.mcap"
@@ -121,4 +123,3 @@ def test_report_strict_exits_1_on_a_log_that_breaks_a_claim(a1_logs, tmp_path, c
     out = capsys.readouterr().out.splitlines()
     assert out[-2:-1] == ["8 of 9 claims pass"]
     assert out[-1].startswith("  A1 s_sp: FAIL rotation_only: max |v| = 0.001 m/s")
-    assert report(a1_logs, tmp_path) == 0  # without --strict a failing claim is a result

@@ -299,14 +299,19 @@ def test_a_signal_stops_the_report_at_once_writing_no_page(tmp_path, signum, wor
         assert read_messages(log, "/servo")[-1]["status"] == "interrupted"
 
 
-@pytest.mark.parametrize("fmt", ["png", "svg", "pdf"])
-def test_plot_renders_every_figure_type(shipped_runs, tmp_path, fmt):
-    logs = [shipped_runs("A2", f)[1] for f in ("sp", "pp")] + [shipped_runs("B5", "sp")[1]]
+@pytest.mark.parametrize(
+    ("fmt", "runs"),  # every figure as PNG; the other formats on B5's (a robot run's kinds)
+    [("png", [("A2", "sp"), ("A2", "pp"), ("B5", "sp")]), ("svg", [("B5", "sp")]),
+     ("pdf", [("B5", "sp")])],
+)  # fmt: skip
+def test_plot_renders_every_figure_type(shipped_runs, tmp_path, fmt, runs):
+    logs = [shipped_runs(name, features)[1] for name, features in runs]
     assert main(["plot", *map(str, logs), "--out", str(tmp_path), "--format", fmt]) == 0
     expected = {f"{log.stem}-{kind}.{fmt}" for log in logs for kind in plots.SINGLE}
-    expected -= {f"A2-pp-cond.{fmt}"}  # s_pp has no L_v block: no cond(L_v) figure
-    expected -= {f"A2-{f}-images.{fmt}" for f in ("sp", "pp")}  # no camera: no images
-    expected.add(f"A2-comparison.{fmt}")
+    if fmt == "png":
+        expected -= {f"A2-pp-cond.{fmt}"}  # s_pp has no L_v block: no cond(L_v) figure
+        expected -= {f"A2-{f}-images.{fmt}" for f in ("sp", "pp")}  # no camera: no images
+        expected.add(f"A2-comparison.{fmt}")
     assert {p.name for p in tmp_path.iterdir()} == expected
     assert set(plots.FIGURE_KINDS) == {*plots.SINGLE, "comparison"}
     signature = {"png": b"\x89PNG", "svg": b"<?xml", "pdf": b"%PDF"}[fmt]
