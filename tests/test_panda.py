@@ -376,11 +376,9 @@ def panda_run(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.mark.parametrize(
     "name",
-    [  # B2-B5 in the slow set (pytest -m slow): CI's 8 minutes hold B1 (the Viper's B5
-        # runs the fish-eye in CI)
-        name if name == "B1" else pytest.param(name, marks=pytest.mark.slow)
-        for name in PANDA_EXPERIMENTS
-    ],
+    # in the slow set (pytest -m slow, about 50 s): CI's 8 minutes hold the Viper's five
+    # runs, and the Panda's kinematics, limits, mounting and views are tested here in CI
+    [pytest.param(name, marks=pytest.mark.slow) for name in PANDA_EXPERIMENTS],
 )
 def test_panda_experiment_converges(panda_run, name: str) -> None:
     """Within 1 mm and 0.1 deg, hand-eye error included, every joint outside the activation

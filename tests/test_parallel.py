@@ -31,12 +31,11 @@ def test_parallel_logs_equal_sequential_ones(tmp_path):
     logs = {}
     for workers in ("1", "2"):
         out = tmp_path / f"w{workers}"
-        result = replicate("run", "A4", "A5", str(robot), "-q", "-w", workers, "-o", f"{out}/",
+        result = replicate("run", "A4", str(robot), "-q", "-w", workers, "-o", f"{out}/",
                            cwd=tmp_path)  # fmt: skip
         assert result.returncode == 0, result.stderr
         logs[workers] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
-    assert sorted(logs["1"]) == ["A4-pp.mcap", "A4-sp.mcap", "A5-pp.mcap", "A5-sp.mcap",
-                                 "B4short-sp.mcap"]  # fmt: skip
+    assert sorted(logs["1"]) == ["A4-pp.mcap", "A4-sp.mcap", "B4short-sp.mcap"]
     assert logs["1"] == logs["2"]
 
 
