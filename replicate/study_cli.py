@@ -20,12 +20,11 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from replicate.cli import Interrupts, with_renderer, workers
+from replicate.cli import Interrupts, with_renderer
 from replicate.errors import UsageError
 from replicate.renderers import RENDERERS
 from replicate.study import MAX_RUNS, base_experiment, complete, find, load, run_study, tasks
-from replicate.sweep import DEFAULT_CONNECT_TIMEOUT_S, MAX_CONNECT_TIMEOUT_S
-from replicate.sweep_cli import _runner, _scheduler
+from replicate.sweep_cli import _runner, _scheduler, add_runner_options
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -159,19 +158,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="overwrite --out files that are not outputs of replicate; drop a stopped study's "
         "runs",
     )  # fmt: skip
-    p.add_argument(
-        "-w", "--workers", type=workers,
-        help="local worker processes, 1 to 4 per CPU (default: one per CPU)",
-    )  # fmt: skip
-    p.add_argument(
-        "--scheduler", metavar="ADDRESS",
-        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)",
-    )  # fmt: skip
-    p.add_argument(
-        "--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="SECONDS",
-        help="--scheduler: how long to wait for the scheduler to answer and have a worker, "
-        f"in (0, {MAX_CONNECT_TIMEOUT_S:g}] (default {DEFAULT_CONNECT_TIMEOUT_S:g})",
-    )  # fmt: skip
+    add_runner_options(p)
     p.add_argument("--renderer", choices=RENDERERS, help="draw the images with gl, tiny or "
                    "auto (default: the study's, else the base experiment's)")  # fmt: skip
     p.add_argument("--summary", type=Path, metavar="TABLE", help="print the summary of an "

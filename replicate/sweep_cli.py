@@ -140,6 +140,24 @@ def _report(df: pd.DataFrame, out: Path, name: str, sweep: Sweep, elapsed: float
     print(f"table {out}\nplot  {png}")
 
 
+def add_runner_options(p: argparse.ArgumentParser) -> None:
+    """Where the runs go, as ``replicate sweep`` and ``replicate study`` spell it: --workers,
+    or --scheduler with its --connect-timeout."""
+    p.add_argument(
+        "-w", "--workers", type=workers,
+        help="local worker processes, 1 to 4 per CPU (default: one per CPU)",
+    )  # fmt: skip
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)",
+    )  # fmt: skip
+    p.add_argument(
+        "--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="SECONDS",
+        help="--scheduler: how long to wait for the scheduler to answer and have a worker, "
+        f"in (0, {MAX_CONNECT_TIMEOUT_S:g}] (default {DEFAULT_CONNECT_TIMEOUT_S:g})",
+    )  # fmt: skip
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "sweep",
@@ -197,23 +215,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="overwrite existing --out files that are not outputs of replicate sweep",
     )
-    p.add_argument(
-        "-w", "--workers", type=workers,
-        help="local worker processes, 1 to 4 per CPU (default: one per CPU)",
-    )  # fmt: skip
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)",
-    )
-    p.add_argument(
-        "--connect-timeout",
-        type=float,
-        default=DEFAULT_CONNECT_TIMEOUT_S,
-        metavar="SECONDS",
-        help="--scheduler: how long to wait for the scheduler to answer and have a worker, "
-        f"in (0, {MAX_CONNECT_TIMEOUT_S:g}] (default {DEFAULT_CONNECT_TIMEOUT_S:g})",
-    )
+    add_runner_options(p)
     p.add_argument(
         "--chunk",
         type=int,
