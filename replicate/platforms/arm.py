@@ -29,6 +29,7 @@ from replicate.config import ExperimentError
 from replicate.delay import Delay
 from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
+from replicate.platforms.actuation import actuation_for
 from replicate.platforms.base import Observation, logs_image
 from replicate.platforms.kinds import Built
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
@@ -54,6 +55,11 @@ JOINTS_SCHEMA = {
         "dq_measured": NUMBER_ARRAY,
     },
 }
+JOINTS_APPLIED_SCHEMA = {
+    **JOINTS_SCHEMA,
+    "properties": {**JOINTS_SCHEMA["properties"], "dq_applied": NUMBER_ARRAY},
+}
+"""/joints of an arm whose controller ramps or lags (replicate.platforms.actuation)."""
 
 
 class Arm:
@@ -88,6 +94,7 @@ class Arm:
             p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
         self.dq_commanded = np.zeros(len(self.joint_ids))
         self.delayed = Delay(config.command_delay_steps, self.dq_commanded)
+        self.actuation = actuation_for(config, self.model.velocity_limits, self.dt)
         self.k = 0
         self._seen: Observation | None = None  # this period's observation, until apply()
         self.description = foxglove.robot_description(self.model.urdf_path)
@@ -164,16 +171,19 @@ class Arm:
         }
         if self.description is not None:
             transforms["base", self.description[1]] = np.eye(4)
+        joints = {
+            "t": t,
+            "k": self.k,
+            "q": q.tolist(),
+            "dq_commanded": self.dq_commanded.tolist(),
+            "dq_measured": dq.tolist(),
+        }
+        if self.actuation.has_state:
+            joints["dq_applied"] = self.actuation.dq.tolist()
         telemetry: dict[str, Any] = {
             "/joints": (
-                JOINTS_SCHEMA,
-                {
-                    "t": t,
-                    "k": self.k,
-                    "q": q.tolist(),
-                    "dq_commanded": self.dq_commanded.tolist(),
-                    "dq_measured": dq.tolist(),
-                },
+                JOINTS_APPLIED_SCHEMA if self.actuation.has_state else JOINTS_SCHEMA,
+                joints,
             ),
             "/joint_states": (
                 foxglove.JOINT_STATES,
@@ -221,10 +231,12 @@ class Arm:
 
     def apply(self, v_c: Array) -> None:
         """Drive the joints for one control period with the joint velocities of v_c, or, with
-        arm.command_delay_steps = d, with those commanded d periods ago (zero before); the
-        commanded ones are logged (/joints dq_commanded)."""
+        arm.command_delay_steps = d, with those commanded d periods ago (zero before), as the
+        arm's controller applies them (replicate.platforms.actuation); the commanded ones
+        are logged (/joints dq_commanded), and the applied ones where it ramps or lags
+        (dq_applied)."""
         self.dq_commanded = self.joint_velocities(v_c)
-        dq = self.delayed(self.dq_commanded)
+        dq = self.actuation(self.delayed(self.dq_commanded))
         self._seen = None
         if self.config.mode == "kinematic":
             q, _ = self.joints()

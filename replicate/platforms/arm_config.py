@@ -15,6 +15,7 @@ from replicate.config import (
     Table,
     choice,
     custom,
+    flag,
     integer,
     positive,
     section,
@@ -32,6 +33,8 @@ MAX_SUPERSAMPLING = 8
 MAX_RENDERED_PX = 8192  # the supersampled image's width and height
 MAX_SUBSTEPS = 1000  # physics steps per control period
 MAX_COMMAND_DELAY_STEPS = 1000  # control periods a command can be late
+MAX_JOINT_ACCELERATION = 1e4  # rad/s^2; Franka documents 7.5-20 for the Panda's joints
+MAX_VELOCITY_TIME_CONSTANT_S = 10.0  # ten times the servo's own 1 s
 
 
 def _q_seed(t: Table, key: str, default: Any) -> Array | None:
@@ -66,7 +69,22 @@ class ArmConfig:
     command_delay_steps: int = integer(0, MAX_COMMAND_DELAY_STEPS, 0, table="arm")
     """The joint velocities applied at step k are those commanded at step k - d (zero
     before): the arm controller's and the link's delay, in control periods."""
-    logged_when_set: ClassVar[tuple[str, ...]] = ("command_delay_steps",)
+    joint_velocity_limits: bool = flag(True, table="arm")
+    """The URDF's joint velocity limits enforced: a command beyond them is scaled down as a
+    whole (replicate.platforms.actuation); the shipped experiments never reach them."""
+    max_joint_acceleration: float | None = positive(MAX_JOINT_ACCELERATION, None, table="arm")
+    """rad/s^2: each joint's velocity ramps towards the command by at most this times dt per
+    control period (none: at once, the paper's setting)."""
+    velocity_time_constant_s: float | None = positive(
+        MAX_VELOCITY_TIME_CONSTANT_S, None, table="arm"
+    )
+    """tau (s): the joints track the (ramped) command as a first-order lag (none: at once)."""
+    logged_when_set: ClassVar[tuple[str, ...]] = (
+        "command_delay_steps",
+        "joint_velocity_limits",
+        "max_joint_acceleration",
+        "velocity_time_constant_s",
+    )
 
 
 def exact_hand_eye(exp: Experiment) -> Experiment:

@@ -10,6 +10,8 @@ in f, ``eJe`` the same twist in e, both with ``v`` the velocity of e's origin. A
 
 from __future__ import annotations
 
+import math
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Protocol
 
@@ -28,6 +30,7 @@ class Robot(Protocol):
     joint_indices: tuple[int, ...]  # their pybullet joint indices
     ee_link: int  # the pybullet link index of frame e
     joint_limits: Array  # (n, 2), rad
+    velocity_limits: Array  # (n,), rad/s: the URDF's <limit velocity> (urdf_velocity_limits)
     q_seed: Array  # a default seed of the inverse kinematics (n,), rad
 
     def fMe(self, q: ArrayLike) -> Array:
@@ -50,6 +53,28 @@ class Robot(Protocol):
     def manipulability(self, q: ArrayLike) -> float:
         """Yoshikawa's measure ``sqrt(det(fJe fJe^T))``, 0 at a singularity (any n >= 6)."""
         ...
+
+
+def urdf_velocity_limits(path: Path, joint_names: tuple[str, ...]) -> Array:
+    """The ``velocity`` attribute (rad/s for a revolute joint) of each named joint's
+    ``<limit>`` in the URDF at ``path``, in the order of ``joint_names``; ValueError (a
+    one-line reason) where a joint, its limit or a finite positive velocity is missing."""
+    joints = {j.get("name"): j for j in ET.parse(path).getroot().iter("joint")}
+    limits = []
+    for name in joint_names:
+        limit = joints[name].find("limit") if name in joints else None
+        velocity = _number(limit.get("velocity", "") if limit is not None else "")
+        if not 0.0 < velocity < math.inf:
+            raise ValueError(f"{path.name}: joint {name} has no positive <limit velocity=...>")
+        limits.append(velocity)
+    return np.array(limits)
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
 
 
 def eJe(robot: Robot, q: ArrayLike) -> Array:

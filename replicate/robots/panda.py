@@ -39,7 +39,12 @@ import pybullet_data
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array
-from replicate.robots.base import damped_inverse_kinematics, eJe, yoshikawa
+from replicate.robots.base import (
+    damped_inverse_kinematics,
+    eJe,
+    urdf_velocity_limits,
+    yoshikawa,
+)
 
 # Franka's DH table, rows (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) for joints 1..7; theta_i = q_i.
 DH: Array = np.array(
@@ -206,6 +211,9 @@ class Panda:
     joint_indices: tuple[int, ...] = tuple(range(7))
     ee_link: int = EE_LINK
     joint_limits: Array = field(default_factory=lambda: JOINT_LIMITS)
+    velocity_limits: Array = field(
+        default_factory=lambda: urdf_velocity_limits(URDF_PATH, JOINT_NAMES)
+    )
     # Franka's "ready" configuration: flange pointing down, elbow up, in front of the base.
     q_seed: Array = field(
         default_factory=lambda: np.array(

@@ -19,7 +19,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array
-from replicate.robots.base import damped_inverse_kinematics, eJe, yoshikawa
+from replicate.robots.base import (
+    damped_inverse_kinematics,
+    eJe,
+    urdf_velocity_limits,
+    yoshikawa,
+)
 from replicate.shipped import URDF_DIR
 
 # Rows (a_i [m], d_i [m], alpha_i [rad], offset_i [rad]), theta_i = q_i + offset_i.
@@ -104,6 +109,9 @@ class Viper850:
     joint_indices: tuple[int, ...] = tuple(range(6))
     ee_link: int = EE_LINK
     joint_limits: Array = field(default_factory=lambda: JOINT_LIMITS)
+    velocity_limits: Array = field(
+        default_factory=lambda: urdf_velocity_limits(URDF_PATH, JOINT_NAMES)
+    )
     q_seed: Array = field(default_factory=lambda: np.array([0.0, -1.25, 2.9, 0.0, 1.5, np.pi]))
 
     def fMe(self, q: ArrayLike) -> Array:
