@@ -155,6 +155,22 @@ ROBOT_BAD_FILES = {  # refused by run before pybullet starts (sweeps refuse robo
         B1.replace("physics_dt = 0.002", "physics_dt = 0.002\ncommand_delay_steps = 5000"),
         "arm.command_delay_steps must be an integer in [0, 1000]",
     ),
+    "a negative joint acceleration": (
+        B1.replace("physics_dt = 0.002", "physics_dt = 0.002\nmax_joint_acceleration = -10.0"),
+        "arm.max_joint_acceleration must be in (0, 10000]",
+    ),
+    "an infinite joint acceleration": (
+        B1.replace("physics_dt = 0.002", "physics_dt = 0.002\nmax_joint_acceleration = inf"),
+        "expected a finite number",
+    ),
+    "a velocity time constant of 0 s": (
+        B1.replace("physics_dt = 0.002", "physics_dt = 0.002\nvelocity_time_constant_s = 0.0"),
+        "arm.velocity_time_constant_s must be in (0, 10]",
+    ),
+    "velocity limits as a string": (
+        B1.replace("physics_dt = 0.002", 'physics_dt = 0.002\njoint_velocity_limits = "yes"'),
+        "arm.joint_velocity_limits",
+    ),
     "a physics step of 10 ns": (
         B1.replace("physics_dt = 0.002", "physics_dt = 1e-8"),
         "whole multiple (1 to 1000)",

@@ -7,9 +7,10 @@ Three stages, in this order, each off by its key (``ArmConfig``):
    the URDF's ``<limit velocity>`` of some joint is scaled down as a whole,
    ``dq / max_i(|dq_i| / dq_max,i)``, as ViSP's vpRobot::saturateVelocities does: the
    end-effector twist keeps its direction and loses speed, where clipping joint by joint
-   would turn the camera off the commanded direction. The shipped experiments command
-   less than a tenth of these limits (docs/architecture.md), so on by default changes none
-   of their runs.
+   would turn the camera off the commanded direction. The shipped robot runs (B1-B5 and
+   their exact_eMc variants) command at most 0.14 of these limits on the Viper and 0.73 on
+   the Panda (its B2, lightly damped at the start; measured), so on by default changes
+   none of them.
 2. **acceleration limit** (``[arm] max_joint_acceleration`` A, rad/s^2): a reference
    velocity moves towards the limited command by at most ``A dt`` per joint and period,
    each joint's drive ramping on its own as an axis controller does.
