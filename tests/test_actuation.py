@@ -97,8 +97,8 @@ def test_the_lag_follows_its_closed_form_step_response():
 
 
 def test_with_its_defaults_the_arm_writes_today_s_bytes(tmp_path, monkeypatch):
-    """The default controller (URDF velocity limits on, no ramp, no lag) against the one the
-    arm had before it (the command applied as it is), on a short B4."""
+    """The default controller against the one the arm had before it (the command applied as
+    it is), on a short B4."""
     exp = b4(max_steps=10)
     run(exp, "sp", tmp_path / "default.mcap")
     identity = lambda config, limits, dt: Actuation(None, None, None, dt, len(limits))  # noqa: E731
@@ -106,11 +106,19 @@ def test_with_its_defaults_the_arm_writes_today_s_bytes(tmp_path, monkeypatch):
     run(exp, "sp", tmp_path / "today.mcap")
     assert (tmp_path / "default.mcap").read_bytes() == (tmp_path / "today.mcap").read_bytes()
     logged = read_metadata(tmp_path / "default.mcap")["experiment"]["platform_config"]
-    assert "mode" in logged and "joint_velocity_limits" not in logged
+    actuation = {"joint_velocity_limits", "max_joint_acceleration", "velocity_time_constant_s"}
+    assert "mode" in logged and not actuation & set(logged)
+
+
+def test_b4_stays_below_the_velocity_limits(tmp_path):
+    plain = joints(b4(max_steps=20), tmp_path / "plain.mcap")
+    limited = joints(b4(max_steps=20, joint_velocity_limits=True), tmp_path / "limited.mcap")
+    assert np.array_equal(limited.pop("dq_applied")[1:], plain["dq_commanded"][1:])
+    assert all(np.array_equal(plain[key], limited[key]) for key in plain)
 
 
 def test_velocity_limits_hold_a_command_far_beyond_them(tmp_path):
-    exp = b4("", max_steps=6, mode="kinematic")
+    exp = b4(max_steps=6, mode="kinematic", joint_velocity_limits=True)
     exp = replace(exp, control=replace(exp.control, gain=40.0))  # 3 times the limits
     j = joints(exp, tmp_path / "fast.mcap")
     limits = ROBOTS["viper850"].velocity_limits

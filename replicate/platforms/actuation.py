@@ -1,16 +1,17 @@
 """The arm's low-level joint velocity controller: the joint velocities its drives apply in a
 control period, from those the servo commands (after the command delay, ``replicate.delay``).
 
-Three stages, in this order, each off by its key (``ArmConfig``):
+Three stages, in this order, each off by default and turned on by its key (``ArmConfig``):
 
-1. **velocity limits** (``[arm] joint_velocity_limits``, on by default): a command beyond
-   the URDF's ``<limit velocity>`` of some joint is scaled down as a whole,
+1. **velocity limits** (``[arm] joint_velocity_limits``): a command beyond the URDF's
+   ``<limit velocity>`` of some joint is scaled down as a whole,
    ``dq / max_i(|dq_i| / dq_max,i)``, as ViSP's vpRobot::saturateVelocities does: the
    end-effector twist keeps its direction and loses speed, where clipping joint by joint
-   would turn the camera off the commanded direction. The shipped robot runs (B1-B5 and
-   their exact_eMc variants) command at most 0.14 of these limits on the Viper and 0.73 on
-   the Panda (its B2, lightly damped at the start; measured), so on by default changes
-   none of them.
+   would turn the camera off the commanded direction. Off by default (measured): the
+   shipped robot runs (B1-B5 and their exact_eMc variants) command at most 0.14 of these
+   limits on the Viper and 0.73 on the Panda (its B2, lightly damped at the start), but
+   runs of the shipped study initial_pose_B4 that end at a joint limit or with a lost dot
+   command up to 36 times them, so that enforcing them would change its rows.
 2. **acceleration limit** (``[arm] max_joint_acceleration`` A, rad/s^2): a reference
    velocity moves towards the limited command by at most ``A dt`` per joint and period,
    each joint's drive ramping on its own as an axis controller does.
@@ -58,9 +59,10 @@ class Actuation:
         self.reference = self.dq = np.zeros(self.joints)
 
     @property
-    def has_state(self) -> bool:
-        """Whether a ramp or a lag makes the applied velocities depend on the past."""
-        return self.max_acceleration is not None or self.time_constant is not None
+    def acts(self) -> bool:
+        """Whether any stage is on (else the command is applied as it is)."""
+        stages = (self.velocity_limits, self.max_acceleration, self.time_constant)
+        return any(stage is not None for stage in stages)
 
     def __call__(self, dq_commanded: Array) -> Array:
         reference = self.limited(dq_commanded)

@@ -59,7 +59,7 @@ JOINTS_APPLIED_SCHEMA = {
     **JOINTS_SCHEMA,
     "properties": {**JOINTS_SCHEMA["properties"], "dq_applied": NUMBER_ARRAY},
 }
-"""/joints of an arm whose controller ramps or lags (replicate.platforms.actuation)."""
+"""/joints of an arm whose controller limits, ramps or lags (replicate.platforms.actuation)."""
 
 
 class Arm:
@@ -178,11 +178,11 @@ class Arm:
             "dq_commanded": self.dq_commanded.tolist(),
             "dq_measured": dq.tolist(),
         }
-        if self.actuation.has_state:
+        if self.actuation.acts:
             joints["dq_applied"] = self.actuation.dq.tolist()
         telemetry: dict[str, Any] = {
             "/joints": (
-                JOINTS_APPLIED_SCHEMA if self.actuation.has_state else JOINTS_SCHEMA,
+                JOINTS_APPLIED_SCHEMA if self.actuation.acts else JOINTS_SCHEMA,
                 joints,
             ),
             "/joint_states": (
@@ -233,8 +233,7 @@ class Arm:
         """Drive the joints for one control period with the joint velocities of v_c, or, with
         arm.command_delay_steps = d, with those commanded d periods ago (zero before), as the
         arm's controller applies them (replicate.platforms.actuation); the commanded ones
-        are logged (/joints dq_commanded), and the applied ones where it ramps or lags
-        (dq_applied)."""
+        are logged (/joints dq_commanded), and the applied ones where it acts (dq_applied)."""
         self.dq_commanded = self.joint_velocities(v_c)
         dq = self.actuation(self.delayed(self.dq_commanded))
         self._seen = None

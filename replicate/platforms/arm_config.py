@@ -69,9 +69,10 @@ class ArmConfig:
     command_delay_steps: int = integer(0, MAX_COMMAND_DELAY_STEPS, 0, table="arm")
     """The joint velocities applied at step k are those commanded at step k - d (zero
     before): the arm controller's and the link's delay, in control periods."""
-    joint_velocity_limits: bool = flag(True, table="arm")
+    joint_velocity_limits: bool = flag(False, table="arm")
     """The URDF's joint velocity limits enforced: a command beyond them is scaled down as a
-    whole (replicate.platforms.actuation); the shipped experiments never reach them."""
+    whole (replicate.platforms.actuation; off by default: runs of a shipped study exceed
+    them)."""
     max_joint_acceleration: float | None = positive(MAX_JOINT_ACCELERATION, None, table="arm")
     """rad/s^2: each joint's velocity ramps towards the command by at most this times dt per
     control period (none: at once, the paper's setting)."""
