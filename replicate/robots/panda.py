@@ -39,7 +39,13 @@ import pybullet_data
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array
+from replicate.robots import urdf
 from replicate.robots.base import damped_inverse_kinematics, eJe, yoshikawa
+
+# the velocity resolution's numbers, shared with every redundant robot, named here too
+from replicate.robots.urdf import ACTIVATION as ACTIVATION
+from replicate.robots.urdf import DAMPING_MAX as DAMPING_MAX
+from replicate.robots.urdf import SIGMA_DAMPED as SIGMA_DAMPED
 
 # Franka's DH table, rows (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) for joints 1..7; theta_i = q_i.
 DH: Array = np.array(
@@ -73,15 +79,6 @@ EE_LINK = 7  # pybullet's link after the fixed joint panda_joint8: panda_link8, 
 # draws inside JOINT_LIMITS the median is 0.03 m^3 and 1.8 % fall below 1e-3 m^3; along the
 # five robot experiments it stays above 0.065 m^3.
 MANIPULABILITY_MIN = 1e-3
-
-# The velocity resolution (joint_velocities). Damping: the smallest singular value of eJe
-# below which it is damped, and the damping at a singularity (Chiaverini 1997).
-SIGMA_DAMPED = 0.05
-DAMPING_MAX = 0.05
-# The joint-limit term (joint_velocities): the fraction of each joint's range, at either end,
-# where it acts, and its gain (rad^2/s).
-ACTIVATION = 0.1
-NULL_SPACE_GAIN = 6.0
 
 
 def _modified_dh(a: float, d: float, alpha: float, theta: float) -> Array:
@@ -131,29 +128,16 @@ def manipulability(q: ArrayLike) -> float:
 
 
 def joint_limit_gradient(q: ArrayLike) -> Array:
-    """The gradient of a joint-limit cost that is zero but within ACTIVATION (rho) of a
-    joint's range from either limit (the activation thresholds of F. Chaumette, E. Marchand,
-    "A redundancy-based iterative approach for avoiding joint limits: application to visual
-    servoing", IEEE T-RA 17(5), 2001; rho = 0.1 as in ViSP's
-    vpServo::secondaryTaskJointLimitAvoidance):
-
-        H(q) = 1/2 sum_i (b_i / (q_max,i - q_min,i))^2,
-        b_i = q_i - q_max,i + rho (q_max,i - q_min,i)   beyond the upper threshold,
-              q_i - q_min,i - rho (q_max,i - q_min,i)   below the lower threshold, 0 between,
-
-    ``dH/dq_i = b_i / (q_max,i - q_min,i)^2``, continuous, zero between the thresholds."""
-    q = np.asarray(q, dtype=float)
-    lower, upper = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
-    span = upper - lower
-    high, low = upper - ACTIVATION * span, lower + ACTIVATION * span
-    beyond = np.where(q > high, q - high, np.where(q < low, q - low, 0.0))
-    return beyond / span**2
+    """``urdf.joint_limit_gradient`` within JOINT_LIMITS: zero but within ACTIVATION of a
+    joint's range from either limit."""
+    return urdf.joint_limit_gradient(q, JOINT_LIMITS)
 
 
 def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
-    """dq/dt for the end-effector twist ``v_e`` (in e): a damped pseudo-inverse of
-    ``J = eJe(q)`` plus the joint-limit gradient projected on J's null space (Liegeois'
-    gradient projection: A. Liegeois, "Automatic supervisory control of the configuration
+    """dq/dt for the end-effector twist ``v_e`` (in e), ``urdf.redundant_joint_velocities``
+    (the definition every redundant robot shares): a damped pseudo-inverse of
+    ``J = eJe(q)`` plus the joint-limit gradient projected on J's null space (Liegeois' gradient
+    projection: A. Liegeois, "Automatic supervisory control of the configuration
     and behavior of multibody mechanisms", IEEE T-SMC 7(12), 1977),
 
         dq/dt = J# v_e - N k0 grad H(q),    J# = sum_i s_i / (s_i^2 + mu^2) v_i u_i^T,
@@ -189,11 +173,7 @@ def joint_velocities(q: ArrayLike, v_e: ArrayLike) -> Array:
     times the stopping tolerance, for 350 periods). The five robot
     experiments stay 42 deg or more from every limit: they run with the minimum-norm
     solution alone, as a 6-joint arm would."""
-    U, s, Vt = np.linalg.svd(eJe(PANDA, q))
-    damping = DAMPING_MAX**2 * max(0.0, 1.0 - (s[-1] / SIGMA_DAMPED) ** 2)
-    dq_task = Vt[:6].T @ (s / (s**2 + damping) * (U.T @ np.asarray(v_e, dtype=float)))
-    null = Vt[6]
-    return dq_task - null * (null @ (NULL_SPACE_GAIN * joint_limit_gradient(q)))
+    return urdf.redundant_joint_velocities(eJe(PANDA, q), q, v_e, JOINT_LIMITS)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,469 @@
+"""A robot from its URDF alone: the chain of joints between a base link f and a tool link e.
+
+``UrdfRobotSpec`` names the file (a path, one of the package's shipped URDFs, or one in
+pybullet's data package), the two links and, optionally, the actuated joints (default:
+every non-fixed joint of the chain); ``UrdfRobot.load(spec)`` reads the chain and is a
+``replicate.robots.base.Robot``. Revolute, continuous and prismatic joints are allowed;
+a chain joint not actuated stays at 0. The joint limits are the URDF's ``safety_controller``
+soft limits where a joint has them (what the arm's controller enforces: Franka's documented
+limits for the Panda), else its ``limit`` tag; a continuous joint gets +-2 pi (one turn
+either way). The velocity limits are the ``limit`` tags' ``velocity``, read here by this
+module's own parsing of the file.
+
+Kinematics. The chain is composed in numpy from the URDF's joint origins and axes, each
+joint's motion a rotation about its axis (Rodrigues) or a translation along it:
+``fMe(q) = prod_i (M_i X_i(q_i)) M_e``, ``M_i`` the fixed transforms (joint origins, fixed
+joints folded in), and the Jacobian's column i ``[z_i x (p_e - p_i); z_i]`` (revolute) or
+``[z_i; 0]`` (prismatic), ``z_i`` the axis and ``p_i`` the origin of joint i in f. Chosen
+over the two libraries by ``benchmarks/urdf_robot.py`` (ms per call, fMe + fJe +
+joint_velocities, 7-joint Panda, 2-core Xeon): numpy 0.066, the hand-written Panda 0.107;
+pybullet 0.113 (a DIRECT body per robot, resetJointState per joint per query,
+calculateJacobian; its poses agree to 2e-8 m only, short of 1e-9) ; Pinocchio (``pin``)
+could not be installed here in 10 minutes (it fills about 480 MB of a venv). numpy is as
+accurate as the DH routes (1e-15 against them) and costs no install; pybullet is used only
+once, when the robot is loaded, for the indices of the joints and of e in its body.
+
+Redundancy (n > 6) is resolved as for the Panda (``redundant_joint_velocities``): a
+damped pseudo-inverse of eJe and the joint-limit gradient projected on its null space.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import pybullet_data
+from numpy.typing import ArrayLike
+
+from replicate.bullet import connect, p, silenced
+from replicate.config import (
+    LIMIT,
+    ExperimentError,
+    Table,
+    custom,
+    number,
+    read_fields,
+    text,
+    vector,
+)
+from replicate.geometry import Array, skew
+from replicate.robots.base import damped_inverse_kinematics, yoshikawa
+from replicate.shipped import URDF_DIR
+
+# The velocity resolution (redundant_joint_velocities), the Panda's numbers (their reasons:
+# replicate.robots.panda.joint_velocities). Damping: the smallest singular value of eJe
+# below which it is damped, and the damping at a singularity (Chiaverini 1997).
+SIGMA_DAMPED = 0.05
+DAMPING_MAX = 0.05
+# The joint-limit term: the fraction of each joint's range, at either end, where it acts,
+# and its gain (rad^2/s).
+ACTIVATION = 0.1
+NULL_SPACE_GAIN = 6.0
+
+IK_ITERATIONS = 300  # the Panda's
+CONTINUOUS_LIMIT = 2 * np.pi  # rad, either way: a continuous joint's range
+MOVABLE = ("revolute", "continuous", "prismatic")
+MAX_NAMES = 100  # joints listed in a spec
+
+
+def joint_limit_gradient(q: ArrayLike, joint_limits: Array) -> Array:
+    """The gradient of a joint-limit cost that is zero but within ACTIVATION (rho) of a
+    joint's range from either limit (the activation thresholds of F. Chaumette, E. Marchand,
+    "A redundancy-based iterative approach for avoiding joint limits: application to visual
+    servoing", IEEE T-RA 17(5), 2001; rho = 0.1 as in ViSP's
+    vpServo::secondaryTaskJointLimitAvoidance):
+
+        H(q) = 1/2 sum_i (b_i / (q_max,i - q_min,i))^2,
+        b_i = q_i - q_max,i + rho (q_max,i - q_min,i)   beyond the upper threshold,
+              q_i - q_min,i - rho (q_max,i - q_min,i)   below the lower threshold, 0 between,
+
+    ``dH/dq_i = b_i / (q_max,i - q_min,i)^2``, continuous, zero between the thresholds."""
+    q = np.asarray(q, dtype=float)
+    lower, upper = joint_limits[:, 0], joint_limits[:, 1]
+    span = upper - lower
+    high, low = upper - ACTIVATION * span, lower + ACTIVATION * span
+    beyond = np.where(q > high, q - high, np.where(q < low, q - low, 0.0))
+    return beyond / span**2
+
+
+def redundant_joint_velocities(
+    J: Array, q: ArrayLike, v_e: ArrayLike, joint_limits: Array
+) -> Array:
+    """dq/dt for the twist ``v_e`` from the 6 x n Jacobian ``J`` (eJe at q): a damped
+    pseudo-inverse plus the joint-limit gradient projected on J's null space (Liegeois'
+    gradient projection: A. Liegeois, "Automatic supervisory control of the configuration
+    and behavior of multibody mechanisms", IEEE T-SMC 7(12), 1977),
+
+        dq/dt = J# v_e - N k0 grad H(q),    J# = sum_i s_i / (s_i^2 + mu^2) v_i u_i^T,
+        N = sum_{i > 6} v_i v_i^T,
+
+    from the SVD ``J = sum_i s_i u_i v_i^T`` (s_1 >= s_2 >= ...), the ``v_i``, i > 6, the
+    right singular vectors J maps to 0, so that ``J N = 0``: the null-space term moves the
+    elbow, never e (none when n <= 6). Damping (S. Chiaverini, "Singularity-robust
+    task-priority redundancy resolution for real-time kinematic control of robot
+    manipulators", IEEE T-RA 13(3), 1997): ``mu^2 = DAMPING_MAX^2 (1 - (s_min /
+    SIGMA_DAMPED)^2)`` when the smallest singular value s_min is below SIGMA_DAMPED, else 0,
+    so that ``J J# = I`` away from singularities (n >= 6), every gain at most
+    ``1 / SIGMA_DAMPED`` everywhere."""
+    U, s, Vt = np.linalg.svd(J)
+    rank = len(s)
+    damping = DAMPING_MAX**2 * max(0.0, 1.0 - (s[-1] / SIGMA_DAMPED) ** 2)
+    dq = Vt[:rank].T @ (s / (s**2 + damping) * (U.T[:rank] @ np.asarray(v_e, dtype=float)))
+    push = NULL_SPACE_GAIN * joint_limit_gradient(q, joint_limits)
+    for null in Vt[rank:]:
+        dq = dq - null * (null @ push)
+    return dq
+
+
+def _names(t: Table, key: str, default: Any) -> tuple[str, ...] | None:
+    value = t.get(key, list, default)
+    if value is None:
+        return None
+    if not 0 < len(value) <= MAX_NAMES or not all(
+        isinstance(x, str) and 0 < len(x) <= 200 for x in value
+    ):
+        raise ExperimentError(
+            f"{t.where}.{key}: expected a list of 1 to {MAX_NAMES} joint names (strings)"
+        )
+    return tuple(value)
+
+
+@dataclass(frozen=True)
+class UrdfRobotSpec:
+    """A robot from a URDF: the keys of an ``[arm.robot]`` table (``read_fields``)."""
+
+    urdf: str = text(max_length=1000)  # a path, a shipped URDF or one in pybullet_data
+    base_link: str = text()  # frame f
+    tool_link: str = text()  # frame e
+    joints: tuple[str, ...] | None = custom(
+        "list of strings", "joints of the chain, in order", _names, None
+    )  # None: every non-fixed joint between base_link and tool_link
+    q_seed: Array | None = vector(None, high=100.0, default=None)  # None: mid-range
+    manipulability_min: float = number(0.0, 10.0, 1e-3)  # IK refuses below (m^3 for n = 6)
+
+
+def urdf_path(name: str) -> Path:
+    """The file ``name`` names: a path, else one of the package's shipped URDFs, else one in
+    pybullet's data package."""
+    for path in (Path(name), URDF_DIR / name, Path(pybullet_data.getDataPath()) / name):
+        if path.is_file():
+            return path.resolve()
+    raise ExperimentError(
+        f"urdf '{name}': no such file, as a path, among the shipped URDFs or in pybullet's "
+        "data package (pybullet_data.getDataPath()); give an existing file"
+    )
+
+
+def _floats(element: ET.Element | None, attribute: str, default: str, where: str) -> Array:
+    """An attribute's numbers (``default`` where the element or attribute is absent),
+    finite and within LIMIT."""
+    raw = default if element is None else element.get(attribute, default)
+    try:
+        values = np.array([float(x) for x in raw.split()])
+    except ValueError:
+        raise ExperimentError(f"{where}: {attribute}='{raw[:60]}' is not numbers") from None
+    if not np.all(np.isfinite(values)) or np.any(np.abs(values) > LIMIT):
+        raise ExperimentError(f"{where}: {attribute}='{raw[:60]}' must be finite, |x| <= {LIMIT:g}")
+    return values
+
+
+def _vector(element: ET.Element | None, attribute: str, default: str, where: str) -> Array:
+    values = _floats(element, attribute, default, where)
+    if len(values) != 3:
+        raise ExperimentError(
+            f"{where}: {attribute} needs 3 numbers, got '{element.get(attribute)}'"
+        )
+    return values
+
+
+def rpy_matrix(rpy: ArrayLike) -> Array:
+    """URDF's fixed-axis roll, pitch, yaw: ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+class Joint(NamedTuple):
+    """One joint of the URDF as this module reads it."""
+
+    name: str
+    kind: str
+    parent: str
+    child: str
+    origin: Array  # parentMjoint, (4, 4)
+    axis: Array  # unit, in the joint's frame
+    limits: Array  # (2,): soft limits where given, else the limit tag's (rad or m)
+    velocity: float  # the limit tag's, rad/s or m/s
+
+
+def _limits(element: ET.Element, kind: str, where: str) -> tuple[Array, float]:
+    limit, soft = element.find("limit"), element.find("safety_controller")
+    if limit is None:
+        raise ExperimentError(f"{where}: a {kind} joint needs a <limit> tag with its velocity")
+    velocity = float(_floats(limit, "velocity", "nan", where)[0])
+    if not velocity > 0:
+        raise ExperimentError(f"{where}: <limit velocity> must be a positive number")
+    if kind == "continuous":
+        return np.array([-CONTINUOUS_LIMIT, CONTINUOUS_LIMIT]), velocity
+    bounds = np.concatenate(
+        [_floats(limit, "lower", "0", where), _floats(limit, "upper", "0", where)]
+    )
+    if soft is not None:
+        bounds = np.concatenate(
+            [
+                _floats(soft, "soft_lower_limit", str(bounds[0]), where),
+                _floats(soft, "soft_upper_limit", str(bounds[1]), where),
+            ]
+        )
+    if not len(bounds) == 2 or not bounds[0] < bounds[1]:
+        raise ExperimentError(f"{where}: its lower limit must be below its upper limit")
+    return bounds, velocity
+
+
+def _joint(element: ET.Element, path: Path) -> Joint:
+    name, kind = element.get("name", ""), element.get("type", "")
+    where = f"{path.name}: joint '{name}'"
+    parent, child = element.find("parent"), element.find("child")
+    if parent is None or child is None or not parent.get("link") or not child.get("link"):
+        raise ExperimentError(f"{where}: needs <parent link=...> and <child link=...>")
+    origin = np.eye(4)
+    tag = element.find("origin")
+    origin[:3, :3] = rpy_matrix(_vector(tag, "rpy", "0 0 0", where))
+    origin[:3, 3] = _vector(tag, "xyz", "0 0 0", where)
+    axis = _vector(element.find("axis"), "xyz", "1 0 0", where)
+    if kind not in MOVABLE:
+        return Joint(
+            name, kind, parent.get("link"), child.get("link"), origin, axis, np.zeros(2), 0.0
+        )
+    if not np.linalg.norm(axis) > 1e-9:
+        raise ExperimentError(f"{where}: its axis must not be zero")
+    limits, velocity = _limits(element, kind, where)
+    unit = axis / np.linalg.norm(axis)
+    return Joint(name, kind, parent.get("link"), child.get("link"), origin, unit, limits, velocity)
+
+
+def read_urdf(path: Path) -> tuple[str, set[str], dict[str, Joint]]:
+    """The robot's name, its links, and its joints by child link."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ExperimentError(f"urdf {path.name}: not valid XML ({exc})") from None
+    if root.tag != "robot":
+        raise ExperimentError(f"urdf {path.name}: the root element is <{root.tag}>, not <robot>")
+    links = {link.get("name", "") for link in root.findall("link")}
+    joints = [_joint(element, path) for element in root.findall("joint")]
+    return root.get("name", path.stem), links, {j.child: j for j in joints}
+
+
+def chain(
+    spec: UrdfRobotSpec, links: set[str], joints: dict[str, Joint], path: Path
+) -> list[Joint]:
+    """The joints from base_link down to tool_link, in order."""
+    for link in (spec.base_link, spec.tool_link):
+        if link not in links:
+            shown = ", ".join(sorted(links)[:12])
+            raise ExperimentError(f"urdf {path.name}: no link '{link}'; its links: {shown}")
+    found, link = [], spec.tool_link
+    while link != spec.base_link:
+        if link not in joints:
+            raise ExperimentError(
+                f"urdf {path.name}: no chain from '{spec.base_link}' down to "
+                f"'{spec.tool_link}'; name a base_link above the tool_link"
+            )
+        found.append(joints[link])
+        link = joints[link].parent
+    return found[::-1]
+
+
+def actuated(spec: UrdfRobotSpec, joints: list[Joint], path: Path) -> list[Joint]:
+    """The chain's joints of q: spec.joints in order, else every non-fixed one."""
+    for j in joints:
+        if j.kind not in (*MOVABLE, "fixed"):
+            raise ExperimentError(
+                f"urdf {path.name}: joint '{j.name}' is {j.kind}; a chain joint must be "
+                f"revolute, continuous, prismatic or fixed"
+            )
+    movable = {j.name: j for j in joints if j.kind in MOVABLE}
+    names = list(movable) if spec.joints is None else list(spec.joints)
+    unknown = [name for name in names if name not in movable]
+    if unknown or len(set(names)) != len(names) or not names:
+        raise ExperimentError(
+            f"urdf {path.name}: joints must be distinct movable joints between "
+            f"'{spec.base_link}' and '{spec.tool_link}' (at least one); "
+            f"{'not one: ' + unknown[0] if unknown else 'got ' + str(names)}; "
+            f"those there: {', '.join(movable) or 'none'}"
+        )
+    order = [j.name for j in joints]
+    if sorted(names, key=order.index) != names:
+        raise ExperimentError(f"urdf {path.name}: list joints in their order from base to tool")
+    return [movable[name] for name in names]
+
+
+def bullet_indices(
+    path: Path, joint_names: list[str], tool_link: str
+) -> tuple[tuple[int, ...], int]:
+    """pybullet's indices of the joints and of the tool link in the body it loads."""
+    client = connect()
+    try:
+        with silenced():
+            body = p.loadURDF(str(path), useFixedBase=True, physicsClientId=client)
+        count = p.getNumJoints(body, physicsClientId=client)
+        info = [p.getJointInfo(body, j, physicsClientId=client) for j in range(count)]
+    except p.error:
+        raise ExperimentError(f"urdf {path.name}: pybullet cannot load it (its meshes?)") from None
+    finally:
+        p.disconnect(client)
+    joints = {i[1].decode(): i[0] for i in info}
+    links = {i[12].decode(): i[0] for i in info}
+    return tuple(joints[name] for name in joint_names), links[tool_link]
+
+
+class Chain(NamedTuple):
+    """The chain's fixed parts, precomputed: joint i's pose after its motion is
+    ``fM_{i-1} [[R0_i + sin q_i RK_i + (1 - cos q_i) RK2_i, t_i + q_i Ra_i], [0, 1]]``
+    with ``R0_i, t_i`` the fixed transform M_i from joint i-1's frame (f for the first) to
+    joint i's, ``RK_i = R0_i [a_i]x``, ``RK2_i = R0_i [a_i]x^2`` (revolute; zero for a
+    prismatic joint) and ``Ra_i = R0_i a_i`` (prismatic; zero for a revolute one)."""
+
+    R0: Array  # (n, 3, 3)
+    RK: Array  # (n, 3, 3)
+    RK2: Array  # (n, 3, 3)
+    t: Array  # (n, 3)
+    Ra: Array  # (n, 3)
+    eM: Array  # (4, 4): the last joint's frame to e
+    axes: Array  # (n, 3): a_i, unit, in joint i's frame
+    prismatic: Array  # (n,) bool
+
+    @classmethod
+    def of(cls, M: Array, axes: Array, prismatic: Array) -> Chain:
+        """From the fixed transforms M (n + 1, 4, 4), M[n] to e, and the joints' axes."""
+        R0, revolute = M[:-1, :3, :3], ~prismatic[:, None, None]
+        K = np.array([skew(a) for a in axes])
+        RK = R0 @ K * revolute
+        return cls(
+            R0,
+            RK,
+            RK @ K,
+            M[:-1, :3, 3],
+            (R0 @ axes[..., None])[..., 0] * prismatic[:, None],
+            M[-1],
+            axes,
+            prismatic,
+        )
+
+
+@dataclass(frozen=True)
+class UrdfRobot:
+    """The chain of a URDF as a ``replicate.robots.base.Robot``."""
+
+    name: str
+    urdf_path: Path
+    joint_names: tuple[str, ...]
+    joint_indices: tuple[int, ...]
+    ee_link: int
+    joint_limits: Array
+    velocity_limits: Array  # (n,), rad/s or m/s
+    q_seed: Array
+    manipulability_min: float
+    chain: Chain = field(repr=False)
+
+    @classmethod
+    def load(cls, spec: UrdfRobotSpec) -> UrdfRobot:
+        """The robot ``spec`` names; ExperimentError (one line) for a bad file or spec."""
+        path = urdf_path(spec.urdf)
+        name, links, joints = read_urdf(path)
+        on_chain = chain(spec, links, joints, path)
+        q_joints = actuated(spec, on_chain, path)
+        names = [j.name for j in q_joints]
+        M, fixed = [], np.eye(4)
+        for j in on_chain:
+            fixed = fixed @ j.origin
+            if j.name in names:
+                M.append(fixed)
+                fixed = np.eye(4)
+        M.append(fixed)
+        limits = np.array([j.limits for j in q_joints])
+        q_seed = limits.mean(axis=1) if spec.q_seed is None else spec.q_seed
+        if len(q_seed) != len(q_joints):
+            raise ExperimentError(
+                f"q_seed: expected {len(q_joints)} numbers, one per joint, got {len(q_seed)}"
+            )
+        indices, ee_link = bullet_indices(path, names, spec.tool_link)
+        prismatic = np.array([j.kind == "prismatic" for j in q_joints])
+        return cls(
+            name=name,
+            urdf_path=path,
+            joint_names=tuple(names),
+            joint_indices=indices,
+            ee_link=ee_link,
+            joint_limits=limits,
+            velocity_limits=np.array([j.velocity for j in q_joints]),
+            q_seed=np.asarray(q_seed, dtype=float),
+            manipulability_min=spec.manipulability_min,
+            chain=Chain.of(np.array(M), np.array([j.axis for j in q_joints]), prismatic),
+        )
+
+    def frames(self, q: ArrayLike) -> Array:
+        """The poses in f of the joints' frames, each after its motion, then e's: (n + 1, 4, 4)."""
+        q = np.asarray(q, dtype=float)
+        c = self.chain
+        A = np.zeros((len(q), 4, 4))
+        A[:, :3, :3] = (
+            c.R0 + np.sin(q)[:, None, None] * c.RK + (1.0 - np.cos(q))[:, None, None] * c.RK2
+        )
+        A[:, :3, 3] = c.t + q[:, None] * c.Ra
+        A[:, 3, 3] = 1.0
+        out = np.empty((len(q) + 1, 4, 4))
+        fMi = np.eye(4)
+        for i, A_i in enumerate(A):
+            fMi = out[i] = fMi @ A_i
+        out[-1] = fMi @ c.eM
+        return out
+
+    def jacobian(self, fMi: Array) -> Array:
+        """fJe from ``frames``: column i ``[z_i x (p_e - p_i); z_i]``, or ``[z_i; 0]`` for a
+        prismatic joint, ``z_i`` its axis and ``p_i`` its origin in f."""
+        c = self.chain
+        z = (fMi[:-1, :3, :3] @ c.axes[..., None])[..., 0]
+        prismatic = c.prismatic[:, None]
+        v = np.where(prismatic, z, np.cross(z, fMi[-1, :3, 3] - fMi[:-1, :3, 3]))
+        return np.vstack([v.T, np.where(prismatic, 0.0, z).T])
+
+    def fMe(self, q: ArrayLike) -> Array:
+        return self.frames(q)[-1]
+
+    def fJe(self, q: ArrayLike) -> Array:
+        return self.jacobian(self.frames(q))
+
+    def inverse_kinematics(self, fMe_target: ArrayLike, q_seed: ArrayLike) -> Array:
+        """``base.damped_inverse_kinematics``, at most IK_ITERATIONS iterations."""
+        return damped_inverse_kinematics(
+            self, fMe_target, q_seed, self.manipulability_min, IK_ITERATIONS
+        )
+
+    def joint_velocities(self, q: ArrayLike, v_e: ArrayLike) -> Array:
+        """``redundant_joint_velocities`` of ``eJe = [[eRf, 0], [0, eRf]] fJe``."""
+        fMi = self.frames(q)
+        fJe, eRf = self.jacobian(fMi), fMi[-1, :3, :3].T
+        return redundant_joint_velocities(
+            np.vstack([eRf @ fJe[:3], eRf @ fJe[3:]]), q, v_e, self.joint_limits
+        )
+
+    def manipulability(self, q: ArrayLike) -> float:
+        """Yoshikawa's ``sqrt(det(fJe fJe^T))``: 0 for n < 6."""
+        return yoshikawa(self.fJe(q))
+
+
+def read_spec(t: Table) -> UrdfRobotSpec:
+    """The spec of an ``[arm.robot]`` table, every key checked (unknown ones refused)."""
+    spec = read_fields(UrdfRobotSpec, t)
+    t.done()
+    return spec
