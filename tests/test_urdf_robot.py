@@ -273,10 +273,15 @@ def test_bad_urdf_refused(tmp_path: Path) -> None:
         tmp_path, UrdfRobotSpec(path, "tool", "l0")
     )
     assert "no chain from 'sensor'" in refusal(tmp_path, UrdfRobotSpec(path, "sensor", "tool"))
-    assert "those there: none" in refusal(tmp_path, UrdfRobotSpec(path, "l7", "tool"))
-    assert "those there: none" in refusal(tmp_path, UrdfRobotSpec(path, "l0", "l0"))
-    assert "not one: fix" in refusal(tmp_path, UrdfRobotSpec(path, "l0", "tool", ("j1", "fix")))
-    assert "in their order" in refusal(tmp_path, UrdfRobotSpec(path, "l0", "tool", ("j2", "j1")))
+    assert "no movable joint between 'l7'" in refusal(tmp_path, UrdfRobotSpec(path, "l7", "tool"))
+    assert "no movable joint" in refusal(tmp_path, UrdfRobotSpec(path, "l0", "l0"))
+    assert "'fix' is not a movable joint" in refusal(
+        tmp_path, UrdfRobotSpec(path, "l0", "tool", ("j1", "fix"))
+    )
+    for order in [("j2", "j1"), ("j1", "j1")]:
+        assert "once each, in their order" in refusal(
+            tmp_path, UrdfRobotSpec(path, "l0", "tool", order)
+        )
     assert "q_seed: expected 6 numbers" in refusal(
         tmp_path, UrdfRobotSpec(path, "l0", "tool", q_seed=np.zeros(5))
     )
@@ -292,4 +297,23 @@ def test_bad_urdf_refused(tmp_path: Path) -> None:
     (tmp_path / "nan.urdf").write_text(text.replace('xyz="0 0 0.2"', 'xyz="0 0 nan"'))
     assert "must be finite" in refusal(
         tmp_path, UrdfRobotSpec(str(tmp_path / "nan.urdf"), "l0", "tool")
+    )
+
+
+def test_only_the_chain_needs_limits(tmp_path: Path) -> None:
+    """A joint off the chain without limits (a wheel) is no concern of the robot's; a chain
+    joint of a type it cannot move is refused."""
+    text = write_urdf(tmp_path / "small.urdf").read_text()
+    wheel = (
+        '<link name="wheel"/><joint name="wheel_joint" type="continuous">'
+        '<parent link="l0"/><child link="wheel"/></joint></robot>'
+    )
+    (tmp_path / "wheel.urdf").write_text(text.replace("</robot>", wheel))
+    robot = UrdfRobot.load(UrdfRobotSpec(str(tmp_path / "wheel.urdf"), "l0", "tool"))
+    assert "wheel_joint" not in robot.joint_names and len(robot.joint_names) == 6
+    (tmp_path / "planar.urdf").write_text(
+        text.replace('name="j2" type="revolute"', 'name="j2" type="planar"')
+    )
+    assert "joint 'j2' is planar" in refusal(
+        tmp_path, UrdfRobotSpec(str(tmp_path / "planar.urdf"), "l0", "tool")
     )

@@ -199,19 +199,40 @@ class Joint(NamedTuple):
     parent: str
     child: str
     origin: Array  # parentMjoint, (4, 4)
-    axis: Array  # unit, in the joint's frame
-    limits: Array  # (2,): soft limits where given, else the limit tag's (rad or m)
-    velocity: float  # the limit tag's, rad/s or m/s
+    element: ET.Element  # its tag: the axis and limits, read for the joints of q only
 
 
-def _limits(element: ET.Element, kind: str, where: str) -> tuple[Array, float]:
-    limit, soft = element.find("limit"), element.find("safety_controller")
+def _joint(element: ET.Element, path: Path) -> Joint:
+    name, kind = element.get("name", ""), element.get("type", "")
+    where = f"urdf {path.name}: joint '{name}'"
+    parent, child = element.find("parent"), element.find("child")
+    if parent is None or child is None or not parent.get("link") or not child.get("link"):
+        raise ExperimentError(f"{where}: needs <parent link=...> and <child link=...>")
+    origin = np.eye(4)
+    tag = element.find("origin")
+    origin[:3, :3] = rpy_matrix(_vector(tag, "rpy", "0 0 0", where))
+    origin[:3, 3] = _vector(tag, "xyz", "0 0 0", where)
+    return Joint(name, kind, parent.get("link"), child.get("link"), origin, element)
+
+
+def unit_axis(j: Joint, path: Path) -> Array:
+    """The joint's axis, normalised (URDF's default: x)."""
+    axis = _vector(j.element.find("axis"), "xyz", "1 0 0", f"urdf {path.name}: joint '{j.name}'")
+    if not np.linalg.norm(axis) > 1e-9:
+        raise ExperimentError(f"urdf {path.name}: joint '{j.name}': its axis must not be zero")
+    return axis / np.linalg.norm(axis)
+
+
+def limits(j: Joint, path: Path) -> tuple[Array, float]:
+    """The joint's position limits (the soft ones where given) and its velocity limit."""
+    where = f"urdf {path.name}: joint '{j.name}'"
+    limit, soft = j.element.find("limit"), j.element.find("safety_controller")
     if limit is None:
-        raise ExperimentError(f"{where}: a {kind} joint needs a <limit> tag with its velocity")
+        raise ExperimentError(f"{where}: a {j.kind} joint needs a <limit> tag with its velocity")
     velocity = float(_floats(limit, "velocity", "nan", where)[0])
     if not velocity > 0:
         raise ExperimentError(f"{where}: <limit velocity> must be a positive number")
-    if kind == "continuous":
+    if j.kind == "continuous":
         return np.array([-CONTINUOUS_LIMIT, CONTINUOUS_LIMIT]), velocity
     bounds = np.concatenate(
         [_floats(limit, "lower", "0", where), _floats(limit, "upper", "0", where)]
@@ -226,28 +247,6 @@ def _limits(element: ET.Element, kind: str, where: str) -> tuple[Array, float]:
     if not len(bounds) == 2 or not bounds[0] < bounds[1]:
         raise ExperimentError(f"{where}: its lower limit must be below its upper limit")
     return bounds, velocity
-
-
-def _joint(element: ET.Element, path: Path) -> Joint:
-    name, kind = element.get("name", ""), element.get("type", "")
-    where = f"{path.name}: joint '{name}'"
-    parent, child = element.find("parent"), element.find("child")
-    if parent is None or child is None or not parent.get("link") or not child.get("link"):
-        raise ExperimentError(f"{where}: needs <parent link=...> and <child link=...>")
-    origin = np.eye(4)
-    tag = element.find("origin")
-    origin[:3, :3] = rpy_matrix(_vector(tag, "rpy", "0 0 0", where))
-    origin[:3, 3] = _vector(tag, "xyz", "0 0 0", where)
-    axis = _vector(element.find("axis"), "xyz", "1 0 0", where)
-    if kind not in MOVABLE:
-        return Joint(
-            name, kind, parent.get("link"), child.get("link"), origin, axis, np.zeros(2), 0.0
-        )
-    if not np.linalg.norm(axis) > 1e-9:
-        raise ExperimentError(f"{where}: its axis must not be zero")
-    limits, velocity = _limits(element, kind, where)
-    unit = axis / np.linalg.norm(axis)
-    return Joint(name, kind, parent.get("link"), child.get("link"), origin, unit, limits, velocity)
 
 
 def read_urdf(path: Path) -> tuple[str, set[str], dict[str, Joint]]:
@@ -273,7 +272,7 @@ def chain(
             raise ExperimentError(f"urdf {path.name}: no link '{link}'; its links: {shown}")
     found, link = [], spec.tool_link
     while link != spec.base_link:
-        if link not in joints:
+        if link not in joints or len(found) > len(joints):  # above the root, or a loop
             raise ExperimentError(
                 f"urdf {path.name}: no chain from '{spec.base_link}' down to "
                 f"'{spec.tool_link}'; name a base_link above the tool_link"
@@ -292,18 +291,25 @@ def actuated(spec: UrdfRobotSpec, joints: list[Joint], path: Path) -> list[Joint
                 f"revolute, continuous, prismatic or fixed"
             )
     movable = {j.name: j for j in joints if j.kind in MOVABLE}
-    names = list(movable) if spec.joints is None else list(spec.joints)
-    unknown = [name for name in names if name not in movable]
-    if unknown or len(set(names)) != len(names) or not names:
+    between = f"between '{spec.base_link}' and '{spec.tool_link}'"
+    if not movable:
         raise ExperimentError(
-            f"urdf {path.name}: joints must be distinct movable joints between "
-            f"'{spec.base_link}' and '{spec.tool_link}' (at least one); "
-            f"{'not one: ' + unknown[0] if unknown else 'got ' + str(names)}; "
-            f"those there: {', '.join(movable) or 'none'}"
+            f"urdf {path.name}: no movable joint {between}; name links with revolute, "
+            "continuous or prismatic joints between them"
         )
-    order = [j.name for j in joints]
-    if sorted(names, key=order.index) != names:
-        raise ExperimentError(f"urdf {path.name}: list joints in their order from base to tool")
+    names = list(movable) if spec.joints is None else list(spec.joints)
+    for name in names:
+        if name not in movable:
+            raise ExperimentError(
+                f"urdf {path.name}: '{name}' is not a movable joint {between}; "
+                f"those there: {', '.join(movable)}"
+            )
+    order = list(movable)
+    if sorted(set(names), key=order.index) != names:
+        raise ExperimentError(
+            f"urdf {path.name}: list the joints once each, in their order from base to tool "
+            f"({', '.join(order)})"
+        )
     return [movable[name] for name in names]
 
 
@@ -390,25 +396,26 @@ class UrdfRobot:
                 M.append(fixed)
                 fixed = np.eye(4)
         M.append(fixed)
-        limits = np.array([j.limits for j in q_joints])
-        q_seed = limits.mean(axis=1) if spec.q_seed is None else spec.q_seed
+        bounds, velocities = zip(*(limits(j, path) for j in q_joints), strict=True)
+        q_seed = np.mean(bounds, axis=1) if spec.q_seed is None else spec.q_seed
         if len(q_seed) != len(q_joints):
             raise ExperimentError(
                 f"q_seed: expected {len(q_joints)} numbers, one per joint, got {len(q_seed)}"
             )
         indices, ee_link = bullet_indices(path, names, spec.tool_link)
         prismatic = np.array([j.kind == "prismatic" for j in q_joints])
+        axes = np.array([unit_axis(j, path) for j in q_joints])
         return cls(
             name=name,
             urdf_path=path,
             joint_names=tuple(names),
             joint_indices=indices,
             ee_link=ee_link,
-            joint_limits=limits,
-            velocity_limits=np.array([j.velocity for j in q_joints]),
+            joint_limits=np.array(bounds),
+            velocity_limits=np.array(velocities),
             q_seed=np.asarray(q_seed, dtype=float),
             manipulability_min=spec.manipulability_min,
-            chain=Chain.of(np.array(M), np.array([j.axis for j in q_joints]), prismatic),
+            chain=Chain.of(np.array(M), axes, prismatic),
         )
 
     def frames(self, q: ArrayLike) -> Array:
