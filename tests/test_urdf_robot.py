@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from replicate.config import ExperimentError, Table
 from replicate.geometry import Array, inverse, pose_error, theta_u
-from replicate.robots.base import eJe
+from replicate.robots.base import Robot, eJe
 from replicate.robots.panda import PANDA
 from replicate.robots.urdf import SIGMA_DAMPED, UrdfRobot, UrdfRobotSpec, read_spec
 from replicate.robots.viper850 import VIPER850
@@ -44,7 +44,8 @@ INERTIAL = (
 )
 
 
-def _joint_xml(name, kind, parent, child, xyz, rpy, axis, lower, upper) -> str:
+def _joint_xml(joint: tuple) -> str:
+    name, kind, parent, child, xyz, rpy, axis, lower, upper = joint
     limit = f'<limit lower="{lower}" upper="{upper}" effort="10" velocity="1.5"/>'
     return (
         f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
@@ -56,7 +57,7 @@ def _joint_xml(name, kind, parent, child, xyz, rpy, axis, lower, upper) -> str:
 def write_urdf(path: Path, joints: list[tuple] = JOINTS) -> Path:
     links = sorted({name for j in joints for name in j[2:4]})
     body = "".join(f'<link name="{link}">{INERTIAL}</link>' for link in links)
-    path.write_text(f'<robot name="small">{body}{"".join(_joint_xml(*j) for j in joints)}</robot>')
+    path.write_text(f'<robot name="small">{body}{"".join(_joint_xml(j) for j in joints)}</robot>')
     return path
 
 
@@ -82,7 +83,7 @@ def pose_errors(aMb: Array, aMb_ref: Array) -> tuple[float, float]:
 @pytest.mark.parametrize(
     ("spec", "hand"), [(VIPER_SPEC, VIPER850), (PANDA_SPEC, PANDA)], ids=["viper850", "panda"]
 )
-def test_equals_the_hand_written(spec: UrdfRobotSpec, hand) -> None:
+def test_equals_the_hand_written(spec: UrdfRobotSpec, hand: Robot) -> None:
     """On 1,000 random configurations within the limits: poses to 1e-9 m and 1e-9 rad, the
     Jacobians to 1e-9 (the Panda's URDF rounds pi/2 to 1.57079632679, 5e-12 rad per joint),
     the velocity resolution to 1e-9 of the joint rates (the Viper's where the URDF route
@@ -131,7 +132,7 @@ def composed(q: Array) -> dict[str, Array]:
     x-y-z roll, pitch, yaw), then its motion (a rotation vector about the unit axis, or a
     translation along it); the fixed and continuous ones as JOINTS says."""
     frames, values = {"l0": np.eye(4)}, iter(q)
-    for name, kind, parent, child, xyz, rpy, axis, *_ in JOINTS:
+    for _, kind, parent, child, xyz, rpy, axis, *_ in JOINTS:
         origin = np.eye(4)
         origin[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
         origin[:3, 3] = xyz
@@ -141,7 +142,6 @@ def composed(q: Array) -> dict[str, Array]:
         elif kind == "prismatic":
             motion[:3, 3] = unit * next(values)
         frames[child] = frames[parent] @ origin @ motion
-        del name
     return frames
 
 

@@ -14,17 +14,29 @@ Kinematics. The chain is composed in numpy from the URDF's joint origins and axe
 joint's motion a rotation about its axis (Rodrigues) or a translation along it:
 ``fMe(q) = prod_i (M_i X_i(q_i)) M_e``, ``M_i`` the fixed transforms (joint origins, fixed
 joints folded in), and the Jacobian's column i ``[z_i x (p_e - p_i); z_i]`` (revolute) or
-``[z_i; 0]`` (prismatic), ``z_i`` the axis and ``p_i`` the origin of joint i in f. Chosen
-over the two libraries by ``benchmarks/urdf_robot.py`` (ms per call, fMe + fJe +
-joint_velocities, 7-joint Panda, 2-core Xeon): numpy 0.066, the hand-written Panda 0.107;
-pybullet 0.113 (a DIRECT body per robot, resetJointState per joint per query,
-calculateJacobian; its poses agree to 2e-8 m only, short of 1e-9) ; Pinocchio (``pin``)
-could not be installed here in 10 minutes (it fills about 480 MB of a venv). numpy is as
-accurate as the DH routes (1e-15 against them) and costs no install; pybullet is used only
-once, when the robot is loaded, for the indices of the joints and of e in its body.
+``[z_i; 0]`` (prismatic), ``z_i`` the axis and ``p_i`` the origin of joint i in f.
 
-Redundancy (n > 6) is resolved as for the Panda (``redundant_joint_velocities``): a
-damped pseudo-inverse of eJe and the joint-limit gradient projected on its null space.
+Why numpy, measured by ``benchmarks/urdf_robot.py`` (us per call of fMe + fJe +
+joint_velocities, the per-step cost, best of 7 x 300 calls, the 2-core Xeon at load
+average 12-15, which inflates every time alike; largest differences from the hand-written
+model over 1,000 configurations):
+
+    Panda:  hand-written 1181, numpy 878 (0.74x), pybullet 551 (0.47x), Pinocchio 171 (0.14x)
+    Viper:  hand-written 1029, numpy 695 (0.68x), pybullet 1113 (1.08x), Pinocchio 224 (0.22x)
+    poses:  numpy and Pinocchio 6e-15 m (Panda 7e-12 m, 3e-11 rad: its URDF rounds pi/2),
+            pybullet 1e-7 m, 6e-7 rad (its link states), short of the 1e-9 asked
+
+pybullet misses the accuracy (and needs a body per robot, reset joint by joint per query).
+Pinocchio (the ``pin`` package) is as accurate and its fMe and fJe take 2 us and 1 us, but
+it fills 481 MB of a venv (measured here), and what it saves, under 1 ms a step, is lost
+in the robot step's 24-39 ms, mostly rendering (benchmarks/README.md); numpy needs nothing new
+and is faster than the hand-written models. pybullet loads the file once, for the indices
+of the joints and of e in its body.
+
+Velocities are resolved as for the Panda (``redundant_joint_velocities``): a damped
+pseudo-inverse of eJe and, for n > 6, the joint-limit gradient projected on its null space;
+with n = 6 that is eJe's inverse away from singularities (where the Viper's hand-written
+inverse, never damped, differs), and for n < 6 the least-squares twist.
 """
 
 from __future__ import annotations
