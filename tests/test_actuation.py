@@ -12,11 +12,12 @@ import pybullet
 import pytest
 
 from replicate.analysis.load import read_messages, read_metadata
+from replicate.config import ExperimentError
 from replicate.experiments import EXPERIMENTS_DIR, parse
 from replicate.platforms import arm
 from replicate.platforms.actuation import Actuation
 from replicate.robots import ROBOTS
-from replicate.robots.base import urdf_velocity_limits
+from replicate.robots.urdf import velocity_limits
 from replicate.runner import run
 
 DT = 0.04  # B4's control period (s)
@@ -65,11 +66,15 @@ def test_the_velocity_limits_are_the_urdf_s_as_pybullet_reads_them(name):
 )  # fmt: skip
 def test_a_joint_without_a_positive_velocity_limit_is_refused(tmp_path, limit, why):
     urdf = tmp_path / "arm.urdf"
-    urdf.write_text(f'<robot name="r"><joint name="j1" type="revolute">{limit}</joint></robot>')
-    with pytest.raises(ValueError, match="joint j1 has no positive <limit velocity"):
-        urdf_velocity_limits(urdf, ("j1",))
-    with pytest.raises(ValueError, match="joint j2"):
-        urdf_velocity_limits(urdf, ("j2",))
+    urdf.write_text(
+        '<robot name="r"><link name="a"/><link name="b"/><joint name="j1" type="revolute">'
+        f'<parent link="a"/><child link="b"/>{limit}</joint></robot>'
+    )
+    refusal = r"joint 'j1': (a revolute joint needs a <limit>|<limit velocity>|velocity=)"
+    with pytest.raises(ExperimentError, match=refusal):
+        velocity_limits(urdf, ("j1",))
+    with pytest.raises(ExperimentError, match="no joint 'j2'"):
+        velocity_limits(urdf, ("j2",))
 
 
 def test_a_command_beyond_the_limits_is_scaled_down_whole():

@@ -19,10 +19,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from replicate.geometry import Array
+from replicate.robots import urdf
 from replicate.robots.base import (
     damped_inverse_kinematics,
     eJe,
-    urdf_velocity_limits,
     yoshikawa,
 )
 from replicate.shipped import URDF_DIR
@@ -110,7 +110,7 @@ class Viper850:
     ee_link: int = EE_LINK
     joint_limits: Array = field(default_factory=lambda: JOINT_LIMITS)
     velocity_limits: Array = field(
-        default_factory=lambda: urdf_velocity_limits(URDF_PATH, JOINT_NAMES)
+        default_factory=lambda: urdf.velocity_limits(URDF_PATH, JOINT_NAMES)
     )
     q_seed: Array = field(default_factory=lambda: np.array([0.0, -1.25, 2.9, 0.0, 1.5, np.pi]))
 
