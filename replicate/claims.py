@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Self
 
-from replicate.config import ExperimentError, Table, key_rows, read_fields, text
+from replicate.config import ExperimentError, Table, flag, key_rows, read_fields, text
 from replicate.registry import Registry
 
 MAX_CLAIMS = 64  # claims per feature set: a page of the paper, not a database
@@ -30,9 +30,13 @@ MAX_NOTE = 600  # characters of a claim's note
 class ClaimSpec:
     """A claim with its bounds, each field a key of the claim's table (``replicate.config``:
     ``bound``, ``choice``, ``flag``). ``note`` (optional, in the file) says what a reader
-    should know beside the verdict: why a bound is a judgement, or why the claim fails."""
+    should know beside the verdict: why a bound is a judgement, or why the claim fails.
+    ``counted = false`` (with a note saying why) shows a claim that cannot fail by
+    construction beside the others, outside the tally of claims that pass."""
 
     note: str = text("", max_length=MAX_NOTE)
+    counted: bool = flag(True)  # in the tally; false for a claim that cannot fail
+    logged_when_set: ClassVar[tuple[str, ...]] = ("counted",)  # the first logs' bytes kept
     needs_sets: ClassVar[tuple[str, ...]] = ()  # other feature sets whose runs it compares
     needs_variant: ClassVar[str | None] = None  # a variant of the experiment it compares with
 
@@ -51,6 +55,10 @@ class ClaimSpec:
     def read(cls, t: Table) -> Self:
         """The claim from its table, by its fields' keys."""
         spec = read_fields(cls, t)
+        if not spec.counted and not spec.note:
+            raise ExperimentError(
+                f"{t.where}: counted = false needs a note saying why the claim cannot fail"
+            )
         t.done()
         return spec
 

@@ -157,10 +157,10 @@ def _report(
 def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
     """ "N of M claims pass" and each failing claim on one line; with --strict, exit 1 when
     one fails."""
-    from replicate.analysis.verdicts import tally
+    from replicate.analysis.verdicts import tally, uncounted_note
 
     passed, checked = tally(c for _, _, c in claims)
-    print(f"{passed} of {checked} claims pass")
+    print(f"{passed} of {checked} claims pass{uncounted_note(c for _, _, c in claims)}")
     for name, features, c in claims:
         if c.passed is False:
             print(f"  {name} s_{features}: {c.line()}")

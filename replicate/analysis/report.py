@@ -29,7 +29,7 @@ from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
 from replicate.analysis.plan import PlannedRun, planned_runs
 from replicate.analysis.scan import MAX_CHUNK_BYTES
-from replicate.analysis.verdicts import tally
+from replicate.analysis.verdicts import tally, uncounted_note
 from replicate.errors import UsageError
 from replicate.executor import Interrupts, worker_count
 from replicate.experiments import Experiment
@@ -225,6 +225,7 @@ def _claims_html(claims: Iterable[tuple[str, str, Claim]], show_experiment: bool
     ]
     for name, features, c in claims:
         css, word = VERDICT[c.passed]
+        word += "" if c.counted else " (not counted)"
         cell = f'<td><a href="#{html.escape(name)}">{html.escape(name)}</a></td>'
         lines.append(
             f"<tr>{cell if show_experiment else ''}<td>s_{html.escape(features)}</td>"
@@ -292,7 +293,7 @@ def report_html(sections: Sequence[Section], missing: Sequence[PlannedRun] = ())
 <p>Tatsambon Fomena, Tahri, Chaumette, <i>Distance-Based and Orientation-Based Visual
 Servoing From Three Points</i>, IEEE T-RO 27(2), 2011; fomena-vs-replicator
 {html.escape(__version__)}. {len(all_rows)} runs; {passed} of {checked} checked claims
-pass.</p>
+pass{html.escape(uncounted_note(c for _, _, c in everything))}.</p>
 {_missing_html(missing)}
 <p>{toc}</p>
 <h2>All runs</h2>

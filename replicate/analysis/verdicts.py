@@ -26,7 +26,8 @@ def claim_lines(exp: Experiment, claims: Iterable[tuple[str, Claim]], features: 
     if not mine:
         return []
     passed, checked = tally(mine)
-    lines = [f"  paper's claims    {passed} of {checked} pass ({exp.paper.figure})"]
+    left = uncounted_note(mine)
+    lines = [f"  paper's claims    {passed} of {checked} pass ({exp.paper.figure}){left}"]
     for claim in mine:
         text = claim.line()
         if claim.passed is None and "needs the run" in claim.measured:
@@ -36,6 +37,14 @@ def claim_lines(exp: Experiment, claims: Iterable[tuple[str, Claim]], features: 
 
 
 def tally(claims: Iterable[Claim]) -> tuple[int, int]:
-    """How many claims pass, of how many could be checked."""
-    checked = [c for c in claims if c.passed is not None]
+    """How many claims pass, of how many could be checked and are counted (``counted``)."""
+    checked = [c for c in claims if c.tallied]
     return sum(bool(c.passed) for c in checked), len(checked)
+
+
+def uncounted_note(claims: Iterable[Claim]) -> str:
+    """What the tally leaves out: the claims shown but not counted, or nothing."""
+    left = [c.name for c in claims if not c.counted]
+    if not left:
+        return ""
+    return f" ({len(left)} more shown, not counted: they cannot fail by construction)"

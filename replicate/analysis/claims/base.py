@@ -32,14 +32,21 @@ class Claim:
     measured: str
     passed: bool | None
     note: str = ""
+    counted: bool = True  # False: shown, outside the tally (it cannot fail by construction)
 
     @property
     def verdict(self) -> str:
         return {True: "PASS", False: "FAIL", None: "n/a"}[self.passed]
 
+    @property
+    def tallied(self) -> bool:
+        """Checked, and counted in the tally of claims that pass."""
+        return self.passed is not None and self.counted
+
     def line(self) -> str:
         """The claim on one line: verdict, name, what was measured, against what."""
-        return f"{self.verdict:4s} {self.name}: {self.measured} (bound: {self.criterion})"
+        aside = "" if self.counted else " (not counted: cannot fail by construction)"
+        return f"{self.verdict:4s} {self.name}: {self.measured} (bound: {self.criterion}){aside}"
 
 
 @dataclass(frozen=True)
@@ -105,8 +112,8 @@ def check(name: str, spec: Check, ev: Evidence, features: str) -> Claim:
         with np.errstate(all="ignore"):
             measured, passed = spec.measure(ev, spec.other(ev, features, spec.measured_on))
     except Missing as exc:
-        return Claim(name, spec.criterion(), str(exc), None, spec.note)
-    return Claim(name, spec.criterion(), measured, bool(passed), spec.note)
+        return Claim(name, spec.criterion(), str(exc), None, spec.note, spec.counted)
+    return Claim(name, spec.criterion(), measured, bool(passed), spec.note, spec.counted)
 
 
 def check_all(ev: Evidence) -> list[tuple[str, Claim]]:

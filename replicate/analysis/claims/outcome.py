@@ -93,15 +93,13 @@ class Translates(Check):
 class SmallTranslation(Check):
     """Small translational velocities that are not zero."""
 
-    min_v_m_s: float = bound(1e-9, 0.0, 1.0)  # translational velocity (m/s)
+    min_v_m_s: float = bound(1e-9, 0.0, 1.0)  # translational velocity (m/s); 0: no lower bound
     max_v_m_s: float = bound(5e-3, 0.0, 1.0)  # translational velocity (m/s)
 
     def criterion(self) -> str:
-        return (
-            f"translational velocity nonzero (> {self.min_v_m_s:g} m/s) and below "
-            f"{1e3 * self.max_v_m_s:g} mm/s"
-        )
+        below = f"translational velocity below {1e3 * self.max_v_m_s:g} mm/s"
+        return below if self.min_v_m_s == 0 else f"{below}, nonzero (> {self.min_v_m_s:g} m/s)"
 
     def measure(self, ev: Evidence, run: Run) -> tuple[str, bool]:
         measured, v = _max_v(run)
-        return measured, self.min_v_m_s < v < self.max_v_m_s
+        return measured, self.min_v_m_s <= v < self.max_v_m_s

@@ -116,24 +116,33 @@ class WEqualsLambdaXi(Check):
         return f"largest |w - lambda xi| = {relative:.2g} of max |w|", relative <= self.tolerance
 
 
+COMPONENTS = {"v": V, "w": W, "all": V + W}  # a component's name: itself
+
+
 @dataclass(frozen=True)
 class Oscillation(Check):
     """A velocity component oscillates (``expected``) or does not: its sign changes, beyond
-    ``min_lobe`` of its peak, within the first ``within_s`` seconds."""
+    ``min_lobe`` of its peak, at least ``min_sign_changes`` times within the first
+    ``within_s`` seconds (v, w, all: any one of their components)."""
 
-    component: str = choice(("v", "vx", "vy", "vz"), "v")  # v: any translational component
+    component: str = choice(("v", "w", "all", *V, *W), "v")
     expected: bool = flag(True)
     min_lobe: float = bound(0.05, 0.0, 1.0)  # hysteresis, a fraction of the component's peak
     within_s: float = bound(EVERY_RUN, 0.0, EVERY_RUN)  # the window from the start (s)
+    min_sign_changes: int = bound(1, 1, 1000)  # sign changes that make an oscillation
+    logged_when_set = ("counted", "min_sign_changes")  # the first logs' bytes kept
 
     def criterion(self) -> str:
-        which = "a translational component" if self.component == "v" else self.component
+        which = {"v": "a translational component", "w": "a rotational component"}
+        which |= {"all": "a velocity component"}
         window = "" if self.within_s >= EVERY_RUN else f" within the first {self.within_s:g} s"
+        times = "" if self.min_sign_changes == 1 else f" {self.min_sign_changes} times or more"
         verb = "changes" if self.expected else "never changes"
-        return f"{which} {verb} sign beyond +-{self.min_lobe:g} of its peak{window}"
+        name = which.get(self.component, self.component)
+        return f"{name} {verb} sign{times} beyond +-{self.min_lobe:g} of its peak{window}"
 
     def measure(self, ev: Evidence, run: Run) -> tuple[str, bool]:
-        names = V if self.component == "v" else [self.component]
+        names = COMPONENTS.get(self.component, [self.component])
         steps = run.commanded
         early = steps["t"].to_numpy(float) <= self.within_s
         counts = {}
@@ -141,7 +150,8 @@ class Oscillation(Check):
             x = steps[name].to_numpy(float)
             counts[name] = sign_changes(x[early], self.min_lobe * np.abs(x).max())
         measured = "sign changes: " + ", ".join(f"{n} {c}" for n, c in counts.items())
-        return measured, (sum(counts.values()) > 0) == self.expected
+        oscillates = max(counts.values()) >= self.min_sign_changes
+        return measured, oscillates == self.expected
 
 
 @dataclass(frozen=True)
