@@ -5,7 +5,8 @@ depth model and control law, the free camera and the batch simulator).
 
 1. cond(L_v) at the start of A6 and A7: the paper prints "almost 70" and "almost 200"; each
    hypothesis below is one short function that changes one thing and returns
-   (cond for A6, cond for A7).
+   (cond for A6, cond for A7). 1b: cond(L_v) against the optical centre's distance to the
+   cylinder of singularities (about 8.8 m / delta near it), and A3's xi against A2's.
 2. The sign of the rotation law, eq. (20): as printed (w = -L_wv v + lambda xi) against the
    block inverse of eq. (18) that the code uses (w = +L_wv v + lambda xi), on A4-A6.
 3. The scene height: the extraction prints P0 = r(0, 1, 0.30); s_pp's outcome in A2 and A6
@@ -15,6 +16,7 @@ depth model and control law, the free camera and the batch simulator).
 
     python benchmarks/paper_notes.py            # every table (about 20 s)
     python benchmarks/paper_notes.py cond       # only table 1 (under a second)
+    python benchmarks/paper_notes.py cylinder   # 1b: cond(L_v) against the distance to the cylinder
 """
 
 from __future__ import annotations
@@ -305,6 +307,65 @@ def cylinder_distance(exp: Experiment) -> float:
     return float(np.hypot(*(oMc[:2, 3] - centre[:2]))) - radius
 
 
+def camera_at(exp: Experiment, oMc: Array) -> Experiment:
+    """``exp`` with its initial camera at oMc (the camera in the target frame)."""
+    return replace(exp, cdMc=pose_of(exp.cdMo.M @ oMc))
+
+
+def initial_oMc(exp: Experiment) -> Array:
+    """The initial camera in the target frame: oMc = (c*Mo)^-1 c*Mc."""
+    return inverse(exp.cdMo.M) @ exp.cdMc.M
+
+
+def cond_Lv_at(exp: Experiment, oMc: Array) -> float:
+    """cond_2(L_v) of s_sp with the initial camera at oMc, the experiment's depths."""
+    return cond(start(camera_at(exp, oMc)).L_v())
+
+
+def radial_pose(exp: Experiment, delta: float) -> Array:
+    """oMc: the initial camera's orientation and height, its centre moved along the radius
+    through its start to ``delta`` (m) from the cylinder of singularities (negative:
+    inside; the axis along the target's z, through the triangle's centre)."""
+    oMc = initial_oMc(exp)
+    centre = exp.points.mean(axis=0)
+    radius = float(np.linalg.norm(exp.points[0] - centre))
+    out = oMc[:2, 3] - centre[:2]
+    oMc[:2, 3] = centre[:2] + (radius + delta) * out / np.linalg.norm(out)
+    return oMc
+
+
+CYLINDER_DELTAS = (-0.125, -0.044, -0.030, -0.010, -0.001, 0.001, 0.010, 0.044, 0.125)
+"""Distances (m) of the optical centre from the cylinder, inside (-) and out, along A6's
+radius: the paper's 70 and 200 fall near 12.5 and 4.4 cm, A6's start at 3.0 cm."""
+
+
+def near_cylinder(exp: Experiment, deltas: tuple[float, ...] = CYLINDER_DELTAS) -> Array:
+    """cond_2(L_v) at each distance of ``deltas`` along ``exp``'s radius (``radial_pose``)."""
+    return np.array([cond_Lv_at(exp, radial_pose(exp, d)) for d in deltas])
+
+
+def xi_run(exp: Experiment, steps: int) -> Array:
+    """xi at each of the first ``steps`` steps of s_sp on the free camera, the code's law
+    (``block_velocity`` with the plus sign)."""
+    setup = build(exp, "sp")
+    law, platform, sensor = setup.law, setup.platform, setup.sensor
+    xis = []
+    for _ in range(steps):
+        obs = platform.observe()
+        p_s = sensor.measure(obs).p_s
+        truth = np.linalg.norm(obs.cP, axis=-1) if law.depths.uses_truth else None
+        e = law.features.error(law.features.value(p_s))
+        xis.append(e[3:])
+        platform.apply(block_velocity(law, p_s, law.depths.ranges(p_s, truth), e, +1.0))
+    return np.array(xis)
+
+
+def a3_against_a2(steps: int = 1324) -> float:
+    """The largest |xi_A3 - xi_A2| (rad) over A2's run: A3's depth errors against A2's
+    true depths, the same start (section IV-A: "exactly the same ideal behavior")."""
+    return float(np.abs(xi_run(resolve("A3"), steps) - xi_run(resolve("A2"), steps)).max())
+
+
 # ---------------------------------------------------------------------------------------
 # 2. The sign of eq. (20)
 
@@ -463,7 +524,28 @@ def table_saturation() -> None:
     print(f"| {label} | " + " | ".join(f"{s} ({k})" for s, k in cells) + " |")
 
 
-TABLES = {"cond": table_cond, "sign": table_sign, "height": table_height, "sat": table_saturation}
+def table_cylinder() -> None:
+    print("\n## 1b. cond(L_v) near the cylinder of singularities, along A6's radius\n")
+    print("| delta (m) | cond(L_v) | cond(L_v) |delta| (m) |")
+    print("|---|---|---|")
+    exp = resolve("A6")
+    for d, c in zip(CYLINDER_DELTAS, near_cylinder(exp), strict=True):
+        print(f"| {d:+.3f} | {c:.1f} | {c * abs(d):.3f} |")
+    for name in ("A6", "A4"):
+        e = resolve(name)
+        c = cond_Lv_at(e, initial_oMc(e))
+        d = cylinder_distance(e)
+        print(f"\n{name}'s start: delta {d:+.4f} m, cond(L_v) {c:.1f}, product {c * abs(d):.3f} m")
+    print(f"A3 against A2: max |xi_A3 - xi_A2| = {a3_against_a2():.2g} rad over A2's run")
+
+
+TABLES = {
+    "cond": table_cond,
+    "cylinder": table_cylinder,
+    "sign": table_sign,
+    "height": table_height,
+    "sat": table_saturation,
+}
 
 
 def main() -> None:

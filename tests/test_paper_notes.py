@@ -13,6 +13,7 @@ import pytest
 
 from replicate.batch import simulate
 from replicate.experiments import resolve
+from replicate.geometry import rotation
 
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "paper_notes.py"
 
@@ -133,6 +134,88 @@ def test_a6_drops_below_70_at_step_5_when_a7_is_at_95():
     assert notes.first_below(70.0) == 5
     a6, a7 = notes.at_step(5)
     assert a6 < 70 < 90 < a7 < 100
+
+
+# --- cond(L_v) depends on the camera centre only, and goes as 1/delta near the cylinder
+
+
+def spherical_L_v(cP: np.ndarray) -> np.ndarray:
+    """L_v of (d01, d02, d12), d_ij = |s_i - s_j|, s_i = cP_i / |cP_i|, from the textbook
+    derivative alone (a translation v of the camera moves cP_i by -v; ds_i/dt = -(I - s_i
+    s_i^T) v / |cP_i|; dd_ij/dt = (s_i - s_j) . (ds_i/dt - ds_j/dt) / d_ij): independent of
+    the feature code."""
+    R = np.linalg.norm(cP, axis=1)
+    s = cP / R[:, None]
+    G = [-(np.eye(3) - np.outer(si, si)) / Ri for si, Ri in zip(s, R, strict=True)]
+    rows = [(s[i] - s[j]) @ (G[i] - G[j]) / np.linalg.norm(s[i] - s[j]) for i, j in notes.PAIRS]
+    return np.array(rows)
+
+
+def test_the_code_L_v_is_the_textbook_one():
+    """At A6's start and 12.5 cm from the cylinder, the feature code's L_v is the one
+    spherical_L_v derives (the independent route the law below is checked against)."""
+    exp = resolve("A6")
+    for oMc in (notes.initial_oMc(exp), notes.radial_pose(exp, 0.125)):
+        s = notes.start(notes.camera_at(exp, oMc))
+        np.testing.assert_allclose(s.L_v(), spherical_L_v(s.cP), rtol=1e-9, atol=1e-12)
+
+
+def test_cond_L_v_depends_only_on_the_camera_centre():
+    """Turning the camera about its centre by c1Rc2 maps L_v to L_v c1Rc2 (v expressed in
+    the turned frame), which keeps its singular values: cond(L_v) is a function of the
+    centre's position alone. Checked exactly (to round-off) at A6's start for rotations of
+    up to 0.3 rad, which keep the three points in front of the perspective camera."""
+    exp = resolve("A6")
+    oMc1 = notes.initial_oMc(exp)
+    L1 = notes.start(exp).L_v()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        c1Rc2 = rotation(rng.uniform(-0.3, 0.3, 3) / np.sqrt(3))
+        oMc2 = oMc1.copy()
+        oMc2[:3, :3] = oMc1[:3, :3] @ c1Rc2
+        L2 = notes.start(notes.camera_at(exp, oMc2)).L_v()
+        np.testing.assert_allclose(L2, L1 @ c1Rc2, rtol=0, atol=1e-13 * np.abs(L1).max())
+        assert np.isclose(np.linalg.cond(L2), np.linalg.cond(L1), rtol=1e-10, atol=0)
+
+
+CYLINDER_CONSTANT_M = 8.8
+"""The issue's law near the cylinder: cond(L_v) about 8.8 m / delta, to its two digits."""
+
+LAW_TOLERANCE = 0.01
+"""How far cond(L_v) |delta| may stray from its value 1 mm from the cylinder, out to
+12.5 cm (a quarter of the radius) on either side: a first-order law (the smallest singular
+value linear in delta, the largest constant) bounded at 1 %, the precision at which the
+page quotes the paper's 70 and 200 as distances (12.5 and 4.4 cm)."""
+
+
+def test_cond_L_v_goes_as_one_over_the_distance_to_the_cylinder():
+    """Along A6's radius, cond(L_v) from the independent L_v (spherical_L_v) is the code's,
+    and cond |delta| stays within LAW_TOLERANCE of its value at 1 mm, which is 8.8 m to two
+    digits: so 70 and 200 sit 12.5 and 4.4 cm from the cylinder, A6's start (3.0 cm) at
+    293, A4's (12.6 cm) at 70.2."""
+    exp = resolve("A6")
+    code = notes.near_cylinder(exp)
+    textbook = [
+        np.linalg.cond(
+            spherical_L_v(notes.start(notes.camera_at(exp, notes.radial_pose(exp, d))).cP)
+        )
+        for d in notes.CYLINDER_DELTAS
+    ]
+    np.testing.assert_allclose(code, textbook, rtol=1e-9)
+    k = code * np.abs(notes.CYLINDER_DELTAS)
+    near = notes.near_cylinder(exp, (-0.001,))[0] * 0.001
+    assert round(near, 1) == CYLINDER_CONSTANT_M
+    assert np.all(np.abs(k / near - 1) <= LAW_TOLERANCE)
+    for name, delta, value in (("A6", -0.030, 293.0), ("A4", -0.126, 70.2)):
+        e = resolve(name)
+        assert round(notes.cylinder_distance(e), 3) == delta
+        assert round(notes.cond_Lv_at(e, notes.initial_oMc(e)), 1) == value
+
+
+def test_a3_xi_is_a2s_to_round_off():
+    """Section IV-A: A3 "displays exactly the same ideal behavior" as A2: with v = 0 the
+    law w = lambda xi does not involve the depths, so A3's xi is A2's at every step."""
+    assert notes.a3_against_a2() < 1e-12
 
 
 # --- the scene height and ViSP's velocity bounds (s_pp, batch simulator)
