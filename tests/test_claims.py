@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from synthetic import rewritten
 
-from replicate.analysis.claims.base import Evidence, Run, check
+from replicate.analysis.claims.base import Claim, Evidence, Run, check
 from replicate.analysis.claims.paths import CrossesCylinder
 from replicate.analysis.claims.series import (
     ExponentialDecay,
@@ -20,6 +20,7 @@ from replicate.analysis.claims.series import (
     reversals,
     sign_changes,
 )
+from replicate.analysis.verdicts import tally, uncounted_note
 from replicate.cli import main
 from replicate.config import ExperimentError
 from replicate.experiments import EXPERIMENTS_DIR, parse, resolve
@@ -71,14 +72,19 @@ def test_exponential_decay_holds_for_the_exponential_and_not_for_a_bump():
 def test_oscillation_within_a_window():
     exp = resolve("A4")
     vx = np.exp(-T) * np.cos(3 * T)  # sign changes at t = 0.52 and 1.57 s, then small lobes
-    servo = pd.DataFrame({"t": T, "vx": vx, "vy": 0 * T, "vz": 0 * T, "status": np.nan})
-    run = fake_run(servo, ())
-    ev = Evidence(exp, {"sp": run})
+    zero = 0 * T
+    columns = {"vx": vx, "vy": zero, "vz": zero, "wx": zero, "wy": zero, "wz": zero}
+    servo = pd.DataFrame({"t": T, **columns, "status": np.nan})
+    ev = Evidence(exp, {"sp": fake_run(servo, ())})
     for spec, passed in (
         (Oscillation(component="vx", min_lobe=0.05, within_s=2.0), True),
         (Oscillation(component="vx", min_lobe=0.05, within_s=0.4), False),  # before the first
         (Oscillation(component="vx", expected=False, min_lobe=0.05), False),
         (Oscillation(component="vy", expected=False, min_lobe=0.05), True),
+        (Oscillation(component="vx", min_lobe=0.05, within_s=2.0, min_sign_changes=2), True),
+        (Oscillation(component="vx", min_lobe=0.05, within_s=1.0, min_sign_changes=2), False),
+        (Oscillation(component="all", min_lobe=0.05, within_s=2.0, min_sign_changes=2), True),
+        (Oscillation(component="w", expected=False, min_lobe=0.05), True),  # w is all zero
     ):
         assert check("oscillation", spec, ev, "sp").passed is passed, spec
 
@@ -97,34 +103,57 @@ def test_crossing_the_cylinder_counts_in_the_target_frame():
 
 
 @pytest.fixture
-def a1_logs(shipped_runs, tmp_path):
+def a2_logs(shipped_runs, tmp_path):
     folder = tmp_path / "logs"
     folder.mkdir()
     for features in ("sp", "pp"):
-        shutil.copy(shipped_runs("A1", features)[1], folder / f"A1-{features}.mcap")
+        shutil.copy(shipped_runs("A2", features)[1], folder / f"A2-{features}.mcap")
     return folder
 
 
 def report(folder, tmp_path, *options) -> int:
     out = tmp_path / "report.html"
-    return main(["report", "A1", "--from-logs", str(folder), "-o", str(out), "-q", *options])
+    return main(["report", "A2", "--from-logs", str(folder), "-o", str(out), "-q", *options])
 
 
-def test_report_strict_exits_1_on_a_log_that_breaks_a_claim(a1_logs, tmp_path, capsys):
-    """0 while every claim passes, 1 once one fails; without --strict a failing claim is a
-    result, exit 0 (the report test of the shipped experiments, 5 claims failing)."""
-    assert report(a1_logs, tmp_path, "--strict") == 0
-    assert capsys.readouterr().out.splitlines()[-1] == "9 of 9 claims pass"
-    log = a1_logs / "A1-sp.mcap"
+def test_report_strict_exits_1_on_a_log_that_breaks_a_claim(a2_logs, tmp_path, capsys):
+    """0 while every claim passes (A2's six), 1 once one fails; without --strict a failing
+    claim is a result, exit 0 (the report test of the shipped experiments)."""
+    assert report(a2_logs, tmp_path, "--strict") == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "6 of 6 claims pass"
+    log = a2_logs / "A2-sp.mcap"
     moved = tmp_path / "moved.mcap"  # the s_sp camera translates at 1 mm/s: not a rotation
     rewritten(log, moved, message=lambda topic, m: (
         m | {"v": [1e-3, *m["v"][1:]]} if topic == "/servo" else m
     ))  # fmt: skip
     shutil.move(moved, log)
-    assert report(a1_logs, tmp_path, "--strict") == 1
+    assert report(a2_logs, tmp_path, "--strict") == 1
     out = capsys.readouterr().out.splitlines()
-    assert out[-2:-1] == ["8 of 9 claims pass"]
-    assert out[-1].startswith("  A1 s_sp: FAIL rotation_only: max |v| = 0.001 m/s")
+    assert out[-2:-1] == ["5 of 6 claims pass"]
+    assert out[-1].startswith("  A2 s_sp: FAIL rotation_only: max |v| = 0.001 m/s")
+
+
+def test_a_claim_not_counted_is_shown_outside_the_tally():
+    """counted = false: the verdict is shown, with why, but not in "N of M"; without a
+    note saying why the claim cannot fail it is refused in one line."""
+    claims = [
+        Claim("a", "c", "m", True),
+        Claim("b", "c", "m", False),
+        Claim("c", "c", "m", True, "by symmetry", counted=False),
+    ]
+    assert tally(claims) == (1, 2)
+    assert (
+        uncounted_note(claims) == " (1 more shown, not counted: they cannot fail by construction)"
+    )
+    assert uncounted_note(claims[:2]) == ""
+    assert claims[2].line().endswith("(not counted: cannot fail by construction)")
+    data = tomllib.loads((EXPERIMENTS_DIR / "A4.toml").read_text())
+    del data["paper"]["claims"]["pp"]["camera_path"]["note"]
+    with pytest.raises(ExperimentError) as refused:
+        parse(data)
+    assert str(refused.value) == (
+        "paper.claims.pp.camera_path: counted = false needs a note saying why the claim cannot fail"
+    )
 
 
 def test_a_larger_domain_bound_the_sweep_refuses_is_refused_by_the_claim_reader():
