@@ -202,12 +202,12 @@ def test_out_is_a_directory_when_it_ends_with_a_slash(tmp_path):
     result = replicate("run", "A4", "--features", "sp", "-q", "-o", "new/", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "new" / "A4-sp.mcap").exists()
-    # under the summary, the verdicts of the paper's claims on the run (A4's s_sp: four)
+    # under the summary, the verdicts of the paper's claims on the run (A4's s_sp: five)
     claims = result.stdout[result.stdout.index("  paper's claims") :].splitlines()
-    assert claims[0].startswith("  paper's claims    3 of 4 pass")
+    assert claims[0].startswith("  paper's claims    4 of 5 pass")
     assert [line.split()[:2] for line in claims[1:]] == [
         ["PASS", "converges:"], ["FAIL", "oscillation:"], ["PASS", "camera_path:"],
-        ["PASS", "exponential_decay:"],
+        ["PASS", "exponential_decay:"], ["PASS", "features_vary:"],
     ]  # fmt: skip
     result = replicate("run", "A4", "--features", "sp", "-q", "-o", "named", cwd=tmp_path)
     assert result.returncode == 0 and (tmp_path / "named.mcap").exists()
