@@ -91,7 +91,8 @@ class Translates(Check):
 
 @dataclass(frozen=True)
 class SmallTranslation(Check):
-    """Small translational velocities that are not zero."""
+    """Small translational velocities: below ``max_v_m_s``, and not zero unless
+    ``min_v_m_s`` is 0 (no lower bound, where another claim shows them)."""
 
     min_v_m_s: float = bound(1e-9, 0.0, 1.0)  # translational velocity (m/s); 0: no lower bound
     max_v_m_s: float = bound(5e-3, 0.0, 1.0)  # translational velocity (m/s)

@@ -116,7 +116,7 @@ class WEqualsLambdaXi(Check):
         return f"largest |w - lambda xi| = {relative:.2g} of max |w|", relative <= self.tolerance
 
 
-COMPONENTS = {"v": V, "w": W, "all": V + W}  # a component's name: itself
+COMPONENTS = {"v": V, "w": W, "all": V + W}  # groups; any other name is one component
 
 
 @dataclass(frozen=True)
