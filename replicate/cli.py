@@ -38,12 +38,13 @@ from replicate.experiments import (
     available,
     load,
     resolve,
-    robots_shipped,
+    shipped_on,
 )
 from replicate.features import FEATURE_SETS
 from replicate.live import run_live
 from replicate.log import check_output
 from replicate.platforms import PLATFORMS
+from replicate.platforms.arm_config import CELLS_DIR, DEFAULT_CELL, cells, load_cell
 from replicate.renderers import RENDERERS
 from replicate.runs import Job, run_jobs
 from replicate.screen import summary_lines
@@ -59,7 +60,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 def cmd_list(_: argparse.Namespace) -> int:
-    experiments = [load(path) for robot in robots_shipped() for path in available(robot)]
+    experiments = [load(path) for path in available()]
     rows = [
         (
             exp.name,
@@ -72,6 +73,11 @@ def cmd_list(_: argparse.Namespace) -> int:
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     for row, exp in zip(rows, experiments, strict=True):
         print(" ".join(f"{cell:{w}s}" for cell, w in zip(row, widths, strict=True)), exp.title)
+    print(f"\ncells (the robot experiments run on one with --cell NAME; {CELLS_DIR}):")
+    width = max(map(len, cells()))
+    for name in cells():
+        default = " (the default: the paper's robot)" if name == DEFAULT_CELL else ""
+        print(f"{name:{width}s} robot {load_cell(name).robot}{default}")
     return 0
 
 
@@ -99,17 +105,17 @@ def with_renderer(exp: Experiment, renderer: str | None) -> Experiment:
     return replace(exp, platform_config=replace(exp.platform_config, renderer=renderer))
 
 
-def experiments_named(names: list[str], robot: str | None) -> list[Experiment]:
+def experiments_named(names: list[str], cell: str | None) -> list[Experiment]:
     """The experiments a command names: ids, robot numbers, files, or ``all`` (every
-    shipped one; with --robot, its robot runs)."""
+    shipped one; with --cell, every robot experiment, on that cell)."""
     if names == ["all"]:
-        return [load(path) for path in available(robot)]
-    return [resolve(name, robot) for name in names]
+        return shipped_on(cell)
+    return [resolve(name, cell) for name in names]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     experiments = [
-        with_renderer(exp, args.renderer) for exp in experiments_named(args.experiment, args.robot)
+        with_renderer(exp, args.renderer) for exp in experiments_named(args.experiment, args.cell)
     ]
     runs = [
         (exp, features)
@@ -282,8 +288,13 @@ def parser() -> argparse.ArgumentParser:
         help="overwrite an existing --out file that is not a log of replicate",
     )  # fmt: skip
     p.add_argument(
-        "--robot", help="run the robot experiment shipped for this robot (panda; default the "
-        "Viper 850's in experiments/)",
+        "--cell", help="run the robot experiments on this cell: a shipped one "
+        f"({', '.join(cells())}; default {DEFAULT_CELL}, the paper's robot, or the cell the "
+        "file names) or a cell .toml file",
+    )  # fmt: skip
+    p.add_argument(
+        "--robot", dest="cell", choices=cells(),
+        help="the same as --cell, for the shipped cells",
     )  # fmt: skip
     p.add_argument(
         "--renderer", choices=RENDERERS,

@@ -12,7 +12,6 @@ anything runs.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -30,10 +29,18 @@ from replicate.config import (
 )  # fmt: skip
 from replicate.experiment import Experiment, Paper
 from replicate.features import FEATURE_SETS
+from replicate.files import read_toml
 from replicate.geometry import Array, inverse, transform_points
 from replicate.platforms import PLATFORMS
-from replicate.platforms.arm_config import DEFAULT_ROBOT  # the robot of experiments/B*.toml
-from replicate.robots import ROBOTS
+from replicate.platforms.arm_config import (
+    CELL_KEYS,
+    DEFAULT_CELL,
+    ArmConfig,
+    Cell,
+    HandEye,
+    cell_stem,
+    check_cell,
+)  # fmt: skip
 from replicate.variants import VARIANTS
 
 EXPERIMENTS_DIR = shipped.EXPERIMENTS_DIR
@@ -50,7 +57,9 @@ def file_keys() -> dict[str, tuple[str, str, str]]:
     for name in PLATFORMS:
         if PLATFORMS[name].config is not None:
             rows |= key_rows(PLATFORMS[name].config)
-    return rows
+    cell = key_rows(Cell)  # the keys a robot experiment takes from its cell's file
+    rows = {key: row for key, row in rows.items() if key not in cell}
+    return rows | key_rows(HandEye, "hand_eye.") | {CELL_KEYS + k: row for k, row in cell.items()}
 
 
 def _check_features(
@@ -108,14 +117,16 @@ def parse(
         return read_field(Experiment, name, t)
 
     platform = PLATFORMS[read("platform")]
+    name = read("name")
     points, (camera, believed) = read("points"), read_camera(t)
     cdMo, cdMc = read("cdMo"), read("cdMc")
     _check_view(points, camera, cdMo, cdMc)  # before any feature is computed at these poses
     control = read("control")
     features = read("features")
     _check_features(features, points, cdMo, control.pair)
+    config = platform.read(t)
     exp = Experiment(
-        name=read("name"),
+        name=name + _on_cell(config),
         title=read("title"),
         platform=t.data["platform"],
         features=features,
@@ -128,7 +139,7 @@ def parse(
         cdMc=cdMc,
         control=control,
         stop=read("stop"),
-        platform_config=platform.read(t),
+        platform_config=config,
         faults=read("faults"),
         sensing=read("sensing"),
         source=source,
@@ -143,76 +154,68 @@ def parse(
     return exp
 
 
-MAX_FILE_BYTES = 1 << 20
-"""An experiment file is a page of TOML: a larger one is refused before it is parsed."""
+def _on_cell(config: Any) -> str:
+    """What an experiment's name adds on a cell other than the default: ``-<cell>``
+    (B1-panda), so that its logs and report rows stand apart from the paper's robot's."""
+    if isinstance(config, ArmConfig) and cell_stem(config.cell) != DEFAULT_CELL:
+        return f"-{cell_stem(config.cell)}"
+    return ""
 
 
-def read_toml(path: Path, what: str = "experiment") -> dict[str, Any]:
-    """The contents of a TOML file of at most MAX_FILE_BYTES; a file that cannot be read is
-    one ExperimentError line naming it (``what``: the kind of file)."""
-    try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ExperimentError(
-                f"{path}: larger than {MAX_FILE_BYTES >> 10} KiB; an {what} file is a page of TOML"
-            )
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ExperimentError(f"no such {what} file: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ExperimentError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
-    except RecursionError:
-        raise ExperimentError(f"{path}: tables or arrays nested too deeply") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExperimentError(f"{path}: cannot read the file ({exc})") from None
+def _on(data: dict[str, Any], path: Path, cell: str | None) -> dict[str, Any]:
+    """A file's contents on ``cell`` (--cell) where given, else on the cell the file names,
+    a cell file named relative to the experiment's file."""
+    if cell is None:
+        named = data.get("cell")
+        if isinstance(named, str) and named.endswith(".toml"):
+            return {**data, "cell": str(path.parent / named)}
+        return data
+    check_cell(cell, "--cell")
+    platform = data.get("platform")
+    if not (platform in PLATFORMS.names() and PLATFORMS[platform].config is ArmConfig):
+        raise ExperimentError(
+            f'--cell: a cell runs robot experiments (platform = "arm"); {path.stem} is not one'
+        )
+    return {**data, "cell": cell}
 
 
-def load(path: Path) -> Experiment:
-    """Read and parse one experiment file."""
-    data = read_toml(path)
+def load(path: Path, cell: str | None = None) -> Experiment:
+    """Read and parse one experiment file; a robot experiment on ``cell`` (--cell: a cell's
+    name or file) where given, else on the cell the file names (by default DEFAULT_CELL)."""
+    data = _on(read_toml(path), path, cell)
     try:
         return parse(data, str(path))
     except ExperimentError as exc:
         raise ExperimentError(f"{path.name}: {exc}") from None
 
 
-def available(robot: str | None = None) -> list[Path]:
-    """The experiment files shipped in experiments/, simulations (A) before robot runs (B);
-    with ``robot``, the robot runs on that robot (experiments/<robot>/, the Viper 850's at
-    the top)."""
-    folder = EXPERIMENTS_DIR if robot in (None, DEFAULT_ROBOT) else EXPERIMENTS_DIR / robot
-    return sorted(folder.glob("*.toml"))
+def available() -> list[Path]:
+    """The experiment files shipped in experiments/, simulations (A) before robot runs (B)."""
+    return sorted(EXPERIMENTS_DIR.glob("*.toml"))
 
 
-def robots_shipped() -> list[str]:
-    """The robots that have the robot experiments shipped for them."""
-    folders = (p.name for p in EXPERIMENTS_DIR.iterdir() if p.is_dir() and p.name in ROBOTS)
-    return [DEFAULT_ROBOT, *sorted(folders)]  # experiments/studies/ holds studies, not robots
+def shipped_on(cell: str | None) -> list[Experiment]:
+    """Every shipped experiment (``all``); on ``cell``, every shipped robot experiment."""
+    experiments = [load(path) for path in available()]
+    if cell is None:
+        return experiments
+    robots = [exp for exp in experiments if isinstance(exp.platform_config, ArmConfig)]
+    return [load(Path(exp.source), cell) for exp in robots]
 
 
-def resolve(name: str, robot: str | None = None) -> Experiment:
-    """An experiment by name (A2), robot number (3 for B3) or path to a TOML file; with
-    ``robot``, the robot experiment shipped for that robot (``--robot panda``)."""
+def resolve(name: str, cell: str | None = None) -> Experiment:
+    """An experiment by name (A2), robot number (3 for B3) or path to a TOML file; a robot
+    experiment on ``cell`` where given (``--cell panda``)."""
     path = Path(name)
     if path.suffix == ".toml" or path.exists():
-        if robot is not None:
-            raise ExperimentError(
-                f"--robot takes a shipped robot experiment (1..5), not a file; set arm.robot "
-                f"in {path.name} instead"
-            )
-        return load(path)
-    if robot is not None and robot not in robots_shipped():
-        raise ExperimentError(
-            f"--robot: no experiments shipped for {robot!r}; choose one of "
-            f"{', '.join(robots_shipped())}"
-        )
+        return load(path, cell)
     key = f"B{name}" if name.isdigit() else name.upper()
-    for candidate in available(robot):
+    for candidate in available():
         if candidate.stem.upper() == key:
-            return load(candidate)
-    names = ", ".join(p.stem for p in available(robot))
-    robots = [p.stem[1:] for p in available(robot) if p.stem.startswith("B")]
+            return load(candidate, cell)
+    names = ", ".join(p.stem for p in available())
+    robots = [p.stem[1:] for p in available() if p.stem.startswith("B")]
     numbers = f" ({robots[0]}..{robots[-1]} for the robot runs)" if robots else ""
-    on = f" on {robot}" if robot is not None else ""
     raise ExperimentError(
-        f"unknown experiment {name!r}{on}; choose one of {names}{numbers} or a .toml file"
+        f"unknown experiment {name!r}; choose one of {names}{numbers} or a .toml file"
     )

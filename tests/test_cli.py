@@ -11,15 +11,19 @@ from replicate.experiments import EXPERIMENTS_DIR, load
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
 
 
-def test_list_prints_one_line_per_experiment():
+def test_list_prints_one_line_per_experiment_then_the_cells():
     result = replicate("list")
     assert result.returncode == 0
-    rows = [line.split()[:2] for line in result.stdout.splitlines()]
-    robots = [p for p in EXPERIMENTS_DIR.glob("*/*.toml") if p.parent.name != "studies"]
-    shipped = sorted(EXPERIMENTS_DIR.glob("*.toml")) + sorted(robots)
-    assert [name for name, _ in rows] == [load(p).name for p in shipped]
-    assert {"A1", "A7"} <= {name for name, _ in rows}
-    assert {where for _, where in rows} == {"free_camera", "viper850", "panda"}
+    experiments, cells = result.stdout.split("\n\n")
+    rows = [line.split()[:2] for line in experiments.splitlines()]
+    assert [name for name, _ in rows] == [
+        load(p).name for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))
+    ]
+    assert {"A1", "A7", "B5"} <= {name for name, _ in rows}
+    assert {where for _, where in rows} == {"free_camera", "viper850"}
+    listed = [line.split()[:3] for line in cells.splitlines()[1:]]
+    shipped = sorted(p.stem for p in (EXPERIMENTS_DIR / "cells").glob("*.toml"))
+    assert listed == [[name, "robot", name] for name in shipped] and "panda" in shipped
 
 
 def test_run_writes_the_default_log_and_prints_the_summary(tmp_path):
@@ -151,13 +155,14 @@ ROBOT_BAD_FILES = {  # refused by run before pybullet starts (sweeps refuse robo
         "vision.supersampling must be an integer in [1, 8]",
     ),
     "a 100000 px image": (B1.replace("width = 640", "width = 100000"), "camera.width"),
-    "a command delay of 5000 steps": (
-        B1.replace("physics_dt = 0.002", "physics_dt = 0.002\ncommand_delay_steps = 5000"),
-        "arm.command_delay_steps must be an integer in [0, 1000]",
+    "the arm stated in the experiment": (
+        B1.replace("[hand_eye]", '[arm]\nmode = "dynamic"\n\n[hand_eye]'),
+        "[arm], [hand_eye.true] and [hand_eye.believed] are a cell's: move them to a cell file",
     ),
-    "a physics step of 10 ns": (
-        B1.replace("physics_dt = 0.002", "physics_dt = 1e-8"),
-        "whole multiple (1 to 1000)",
+    "no hand-eye error": (B1.replace("[hand_eye.error]", "[hand_eye.errors]"), "hand_eye"),
+    "an unknown cell": (
+        B1.replace("seed = 0", 'seed = 0\ncell = "ur5"'),
+        "cell: unknown cell 'ur5'",
     ),
 }
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from replicate.config import Table
-from replicate.experiments import available, file_keys, parse, robots_shipped
+from replicate.experiments import available, file_keys, parse
+from replicate.platforms.arm_config import cells
 from replicate.study import STUDIES_DIR, Study, study_keys
 from replicate.sweep_cli import option_keys
 
@@ -67,10 +68,12 @@ def read_by_the_readers() -> dict[str, tuple[str, str, str]]:
     """What the readers record reading every shipped experiment (a claim's keys as its
     kind's, a freely named claim's as <name>)."""
     ranges: dict[str, tuple[str, str, str]] = {}
-    for path in (path for robot in robots_shipped() for path in available(robot)):
+    for path in available():
         data = tomllib.loads(path.read_text())
         if data["platform"] == "arm":
             data["faults"] = FAULTS
+            for cell in cells():  # each cell's keys too, under CELL_KEYS
+                parse({**data, "cell": cell}, str(path), ranges)
         parse(data, str(path), ranges)
     named = {"straight_with_exact_calibration": "straight_image_paths"}  # kind = "..."
     read = {}

@@ -13,7 +13,7 @@ import yourdfpy
 from test_kinematics import assert_same_pose, random_q, set_q
 
 from replicate.analysis.load import read_messages
-from replicate.experiments import EXPERIMENTS_DIR, Experiment, load
+from replicate.experiments import Experiment, resolve
 from replicate.geometry import Array, inverse, transform_points
 from replicate.rendering import DISC_CENTRES_O, DISC_RADIUS, load_target, renderer_for
 from replicate.robots import ROBOTS
@@ -44,7 +44,8 @@ SINGULAR_Q = np.array([0.3, 0.0, -np.pi / 2, -2.0, 0.0, 1.8, 0.4])  # q2 = 0, q3
 
 
 def experiment(name: str) -> Experiment:
-    return load(EXPERIMENTS_DIR / "panda" / f"{name}.toml")
+    """A robot experiment on the Panda's cell (experiments/cells/panda.toml)."""
+    return resolve(name, cell="panda")
 
 
 def smallest_singular_value(q: Array) -> float:

@@ -31,7 +31,8 @@ from test_sweep import sweep_in_process
 from replicate.cli import main
 from replicate.errors import UsageError
 from replicate.executor import Scheduler, connect
-from replicate.experiments import EXPERIMENTS_DIR, MAX_FILE_BYTES, load
+from replicate.experiments import EXPERIMENTS_DIR, load
+from replicate.files import MAX_FILE_BYTES
 from replicate.sweep import Sweep, Task, run_task, sample_poses
 from replicate.sweep_report import partial_path, plot_path, read_parameters
 

@@ -1,14 +1,19 @@
-"""The arm platform's own sections of an experiment file ([arm], [hand_eye], [vision]),
-read without importing pybullet (``replicate.platforms.arm_kind`` registers the kind), and
-its variant with the exact hand-eye calibration."""
+"""The arm platform's own sections, read without importing pybullet
+(``replicate.platforms.arm_kind`` registers the kind): a robot cell's file (``Cell``:
+experiments/cells/<name>.toml, the robot, where the target lies, how the camera is mounted,
+the IK seed and the physics) and a robot experiment's own keys (the cell it runs on, the
+hand-eye calibration error of [hand_eye], the image processing of [vision]), composed into
+an ``ArmConfig``; and its variant with the exact hand-eye calibration."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from replicate import shipped
 from replicate.config import (
     ExperimentError,
     Pose,
@@ -17,9 +22,13 @@ from replicate.config import (
     custom,
     integer,
     positive,
+    read_field,
+    read_fields,
+    read_section,
     section,
 )  # fmt: skip
-from replicate.geometry import Array
+from replicate.files import read_toml
+from replicate.geometry import Array, compose, theta_u
 from replicate.renderers import RENDERERS
 from replicate.robots import ROBOTS
 
@@ -28,6 +37,10 @@ if TYPE_CHECKING:
 
 ARM_MODES = ("dynamic", "kinematic")
 DEFAULT_ROBOT = "viper850"  # the paper's: the Adept Viper 850, a 6-DOF arm
+DEFAULT_CELL = "viper850"  # the paper's robot, where a robot experiment names no cell
+CELLS_DIR = shipped.EXPERIMENTS_DIR / "cells"
+CELL_KEYS = "<cell>."
+"""The prefix of a cell file's keys in docs/experiment-format.md (``experiments.file_keys``)."""
 MAX_SUPERSAMPLING = 8
 MAX_RENDERED_PX = 8192  # the supersampled image's width and height
 MAX_SUBSTEPS = 1000  # physics steps per control period
@@ -41,9 +54,9 @@ def _q_seed(t: Table, key: str, default: Any) -> Array | None:
 
 
 @dataclass(frozen=True, kw_only=True)
-class ArmConfig:
-    """The arm, its camera mounting and the image processing of a robot experiment: the
-    [arm], [hand_eye] and [vision] tables of its file."""
+class Cell:
+    """A robot cell, what a robot experiment's task leaves to the robot it runs on: the
+    [arm] and [hand_eye] tables of a cell file (experiments/cells/<name>.toml)."""
 
     robot: str = choice(ROBOTS.names, DEFAULT_ROBOT, table="arm")  # in replicate.robots
     fMo: Pose = section(Pose, table="arm")  # the target in the robot base frame f
@@ -53,8 +66,50 @@ class ArmConfig:
         "list of n_joints numbers", f"[{-4 * np.pi:g}, {4 * np.pi:g}]", _q_seed, None,
         table="arm",
     )  # fmt: skip
+    joint_margin_deg: float = positive(90.0, 2.0, table="arm")  # nearer a limit: stop
+    command_delay_steps: int = integer(0, MAX_COMMAND_DELAY_STEPS, 0, table="arm")
+    """The joint velocities applied at step k are those commanded at step k - d (zero
+    before): the arm controller's and the link's delay, in control periods."""
     true_eMc: Pose = section(Pose, name="true", table="hand_eye")  # as mounted
-    believed_eMc: Pose = section(Pose, name="believed", table="hand_eye")  # as believed
+    believed_eMc: Pose | None = section(Pose, None, name="believed", table="hand_eye")
+    """The mounting as the cell's own hand-eye calibration found it (None: the true one)."""
+
+
+@dataclass(frozen=True)
+class HandEye:
+    """A robot experiment's [hand_eye]: the calibration error of the controller's belief,
+    cMc_hat (the believed camera frame in the true one), composed with its cell's believed
+    mounting (``believed``)."""
+
+    error: Pose = section(Pose)
+
+
+def check_cell(name: str, what: str) -> None:
+    """ExperimentError (``what``: the key or option) unless ``name`` is a shipped cell or a
+    .toml file."""
+    if Path(name).suffix != ".toml" and name not in cells():
+        raise ExperimentError(
+            f"{what}: unknown cell {name!r}; choose one of {', '.join(cells())} or a .toml file"
+        )
+
+
+def _cell_name(t: Table, key: str, default: str) -> str:
+    name = t.text(key, default, max_length=1000)
+    check_cell(name, key)
+    return name
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArmConfig(Cell):
+    """A robot experiment's arm: the fields of the cell it runs on (``cell``), the
+    controller's believed mounting composed with the experiment's hand-eye error, and the
+    experiment's image processing (its [vision] table)."""
+
+    cell: str = custom(  # a shipped cell's name, or a cell file
+        "string", f"a cell of {CELLS_DIR.parent.name}/{CELLS_DIR.name}/ by name, or a .toml file",
+        _cell_name, DEFAULT_CELL,
+    )  # fmt: skip
+    believed_eMc: Pose  # as the controller believes it (``believed``)
     renderer: str = choice(RENDERERS, "auto", table="vision")
     supersampling: int = integer(high=MAX_SUPERSAMPLING, table="vision")  # k x, averaged
     image_every: int = integer(0, table="vision")  # log every n-th image on /image (0: none)
@@ -62,11 +117,71 @@ class ArmConfig:
     min_area_px: float = positive(1e8, table="vision")  # the dot detector's blob areas
     max_area_px: float = positive(1e8, table="vision")
     max_missing_frames: int = integer(0, default=0, table="vision")  # held unseen frames
-    joint_margin_deg: float = positive(90.0, 2.0, table="arm")  # nearer a limit: stop
-    command_delay_steps: int = integer(0, MAX_COMMAND_DELAY_STEPS, 0, table="arm")
-    """The joint velocities applied at step k are those commanded at step k - d (zero
-    before): the arm controller's and the link's delay, in control periods."""
-    logged_when_set: ClassVar[tuple[str, ...]] = ("command_delay_steps",)
+    logged_when_set: ClassVar[tuple[str, ...]] = ("command_delay_steps", "cell")
+
+    @staticmethod
+    def read(t: Table) -> ArmConfig:
+        """A robot experiment's arm from its file's table ``t`` and the cell it names."""
+        if "arm" in t.data or not {"true", "believed"}.isdisjoint(t.data.get("hand_eye", ())):
+            raise ExperimentError(
+                "[arm], [hand_eye.true] and [hand_eye.believed] are a cell's: move them to a "
+                f"cell file ({CELLS_DIR.parent.name}/{CELLS_DIR.name}/<name>.toml) and name "
+                "it with cell = ..."
+            )
+        name = read_field(ArmConfig, "cell", t)
+        cell = load_cell(name, t.ranges)
+        error = read_section(HandEye, t, "hand_eye").error
+        given = {f.name: getattr(cell, f.name) for f in fields(Cell)}
+        given |= {"cell": name, "believed_eMc": believed(cell, error)}
+        return read_fields(ArmConfig, t, **given)
+
+
+def believed(cell: Cell, error: Pose) -> Pose:
+    """eMc_hat = eMc' cMc_hat: the cell's believed mounting eMc' (its true one where it
+    states none) composed with the error cMc_hat in its camera frame (as
+    ``replicate.study`` draws one). Where either rotation is none the other's theta-u is
+    kept as stated, not recomputed from the product: its rotation matrix, to the last bit."""
+    mounting = cell.true_eMc if cell.believed_eMc is None else cell.believed_eMc
+    M = compose(mounting.M, error.M)
+    if not mounting.theta_u.any():
+        tu = error.theta_u
+    elif not error.theta_u.any():
+        tu = mounting.theta_u
+    else:
+        tu = theta_u(M[:3, :3])
+    return Pose(M[:3, 3].copy(), np.array(tu, dtype=float))
+
+
+def cells() -> list[str]:
+    """The shipped cells' names (experiments/cells/<name>.toml)."""
+    return sorted(p.stem for p in CELLS_DIR.glob("*.toml"))
+
+
+def cell_path(name: str) -> Path:
+    """A cell's file: a shipped cell by name, else the .toml file ``name``."""
+    return Path(name) if Path(name).suffix == ".toml" else CELLS_DIR / f"{name}.toml"
+
+
+def cell_stem(name: str) -> str:
+    """What a cell is called in an experiment's name: its file's stem."""
+    return cell_path(name).stem
+
+
+def load_cell(name: str, ranges: dict[str, tuple[str, str, str]] | None = None) -> Cell:
+    """Read one cell file (``ranges``, where given, receives its keys' types and ranges
+    under CELL_KEYS); a bad one is one ExperimentError line naming the file."""
+    path = cell_path(name)
+    data = read_toml(path, "cell")
+    noted: dict[str, tuple[str, str, str]] = {}
+    try:
+        t = Table(data, "", noted)
+        cell = read_fields(Cell, t)
+        t.done()
+    except ExperimentError as exc:
+        raise ExperimentError(f"cell file {path}: {exc}") from None
+    if ranges is not None:
+        ranges |= {CELL_KEYS + key: row for key, row in noted.items()}
+    return cell
 
 
 def exact_hand_eye(exp: Experiment) -> Experiment:

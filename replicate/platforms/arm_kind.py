@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from replicate.config import ExperimentError, Table, read_fields
+from replicate.config import ExperimentError, Table
 from replicate.platforms.arm_config import MAX_RENDERED_PX, MAX_SUBSTEPS, ArmConfig
 
 if TYPE_CHECKING:
@@ -23,7 +23,7 @@ class ArmKind:
     config = ArmConfig  # its sections' fields
 
     def read(self, t: Table) -> ArmConfig:
-        return read_fields(ArmConfig, t)
+        return ArmConfig.read(t)
 
     def check(self, exp: Experiment) -> None:
         """What spans sections: a whole number of physics steps per control period, at
@@ -43,9 +43,15 @@ class ArmKind:
             )
 
     def build(self, exp: Experiment) -> Built:
+        """The arm of ``exp``; a start it refuses (unreachable, a disc outside the image)
+        names the experiment and its cell."""
         from replicate.platforms.arm import build
 
-        return build(exp)
+        try:
+            return build(exp)
+        except ExperimentError as exc:
+            cell = exp.platform_config.cell
+            raise ExperimentError(f"{exp.name} on the cell {cell}: {exc}") from None
 
 
 ARM = ArmKind()
