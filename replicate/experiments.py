@@ -4,10 +4,11 @@
 Every number the paper leaves open is stated in the file. Each section is read by the
 component that owns it (replicate.config says how): [camera] by its camera model
 (replicate.cameras), [control] by replicate.control, [stop] by replicate.stopping,
-[faults] by replicate.faults, and a platform's own sections ([arm], [hand_eye], [vision])
-by that platform (replicate.platforms). This module reads the rest ([paper], [scene], the
-poses) and checks what spans sections, so that a file is accepted or refused before
-anything runs.
+[faults] by replicate.faults, and a platform's own sections ([hand_eye], [vision]) by that
+platform (replicate.platforms), a robot experiment with the robot cell it runs on
+(experiments/cells/, ``replicate.platforms.arm_config.Cell``). This module reads the rest
+([paper], [scene], the poses) and checks what spans sections, so that a file is accepted
+or refused before anything runs.
 """
 
 from __future__ import annotations

@@ -24,11 +24,13 @@ def read_toml(path: Path, what: str = "experiment") -> dict[str, Any]:
                 f"{path}: larger than {MAX_FILE_BYTES >> 10} KiB; {a} {what} file is a page of TOML"
             )
         return tomllib.loads(path.read_text())
+    except ExperimentError:
+        raise
     except FileNotFoundError:
         raise ExperimentError(f"no such {what} file: {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
     except RecursionError:
         raise ExperimentError(f"{path}: tables or arrays nested too deeply") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the path
         raise ExperimentError(f"{path}: cannot read the file ({exc})") from None

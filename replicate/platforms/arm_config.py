@@ -122,7 +122,8 @@ class ArmConfig(Cell):
     @staticmethod
     def read(t: Table) -> ArmConfig:
         """A robot experiment's arm from its file's table ``t`` and the cell it names."""
-        if "arm" in t.data or not {"true", "believed"}.isdisjoint(t.data.get("hand_eye", ())):
+        hand_eye = t.data.get("hand_eye")
+        if "arm" in t.data or (isinstance(hand_eye, dict) and {"true", "believed"} & set(hand_eye)):
             raise ExperimentError(
                 "[arm], [hand_eye.true] and [hand_eye.believed] are a cell's: move them to a "
                 f"cell file ({CELLS_DIR.parent.name}/{CELLS_DIR.name}/<name>.toml) and name "
