@@ -163,7 +163,8 @@ def test_a_bad_cell_file_is_one_line_naming_it_and_exit_2(tmp_path, capsys, case
 def test_a_physics_step_that_does_not_divide_the_period_is_refused(tmp_path, capsys):
     (tmp_path / "bad.toml").write_text(VIPER.replace("physics_dt = 0.002", "physics_dt = 1e-8"))
     assert main(["run", "1", "--cell", str(tmp_path / "bad.toml"), "-q"]) == 2
-    assert "whole multiple (1 to 1000) of arm.physics_dt" in capsys.readouterr().err
+    err, cell = capsys.readouterr().err, tmp_path / "bad.toml"
+    assert f"whole multiple (1 to 1000) of arm.physics_dt of the cell {cell}" in err
 
 
 @pytest.mark.parametrize(

@@ -33,7 +33,8 @@ class ArmKind:
         if abs(substeps - round(substeps)) > 1e-9 or not 1 <= round(substeps) <= MAX_SUBSTEPS:
             raise ExperimentError(
                 f"control.dt must be a whole multiple (1 to {MAX_SUBSTEPS}) of arm.physics_dt "
-                f"({exp.control.dt} / {config.physics_dt} = {substeps:.4g})"
+                f"of the cell {config.cell} ({exp.control.dt} / {config.physics_dt} = "
+                f"{substeps:.4g})"
             )
         size = max(exp.camera.width, exp.camera.height) * config.supersampling
         if size > MAX_RENDERED_PX:
