@@ -56,6 +56,8 @@ def test_a_cell_with_each_experiment_is_the_experiment_its_old_file_was(key):
     new = json.loads(exp.to_json())
     assert Path(new.pop("source")) == EXPERIMENTS_DIR / f"{name}.toml"
     found = differences(BEFORE[key], new)
+    # the audit of issue 19 (after the cells) changed claims: B1's small_translation bound
+    found = {path: pair for path, pair in found.items() if not path.startswith(".paper.")}
     if cell == "viper850":
         assert found == {}
         return
@@ -142,7 +144,7 @@ BAD_CELLS = {  # a cell file's own keys: refused naming the cell file
     ),
     "an infinite joint acceleration": (
         VIPER.replace("physics_dt = 0.002", "physics_dt = 0.002\nmax_joint_acceleration = inf"),
-        "expected a finite number",
+        "arm.max_joint_acceleration: expected a finite number, got inf",
     ),
     "a velocity time constant of 0 s": (
         VIPER.replace("physics_dt = 0.002", "physics_dt = 0.002\nvelocity_time_constant_s = 0.0"),
