@@ -135,6 +135,23 @@ BAD_FILES = {
         A1 + "\n[camera.believed]\nxi_m = 0.5\n",
         "camera.believed: unknown key 'xi_m'",
     ),
+    "an infinite k1": (edited("height = 480", "height = 480\nk1 = inf"), "finite number"),
+    "a k1 of 2": (edited("height = 480", "height = 480\nk1 = 2.0"), "camera.k1 must be in [-1, 1]"),
+    "a distortion that folds the image": (
+        edited("height = 480", "height = 480\nk1 = -1.0"),
+        "camera: the distortion k1, k2, k3 folds the image over itself",
+    ),
+    "a believed p1 of 0.5": (
+        A1 + "\n[camera.believed]\np1 = 0.5\n",
+        "camera.believed.p1 must be in [-0.1, 0.1]",
+    ),
+    "a believed nan k2": (A1 + "\n[camera.believed]\nk2 = nan\n", "finite number"),
+    "a fish-eye's distortion": (
+        edited("height = 480", "height = 480\nk1 = 0.1").replace(
+            'model = "perspective"', 'model = "unified"\nxi_m = 1.71'
+        ),
+        "camera: unknown key 'k1'",
+    ),
     "a negative latency": (
         A1 + "\n[sensing]\nlatency_steps = -1\n",
         "sensing.latency_steps must be an integer in [0, 1000]",

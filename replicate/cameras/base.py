@@ -4,17 +4,18 @@ section (``replicate.config``), the first six those every model shares.
 A camera model is a central camera, a frozen dataclass whose fields are its parameters,
 numbers all, the first six those every model has: focal lengths and principal point fu,
 fv, u0, v0 (px) and the image's width and height. Its pixels are affine in its own
-normalised coordinates (x, y), ``u = fu x + u0``, ``v = fv y + v0``, so that a k times
-finer pixel grid or a window of the image is the same model with other values of those
-six (``supersampled`` and ``cropped`` of ``replicate.rendering.perspective``). Pixel
-coordinates follow OpenCV: the centre of the top-left pixel is (0, 0).
+normalised coordinates (x, y) (a lens's distorted ones), ``u = fu x + u0``,
+``v = fv y + v0``, so that a k times finer pixel grid or a window of the image is the same
+model with other values of those six (``supersampled`` and ``cropped`` of
+``replicate.rendering.perspective``). Pixel coordinates follow OpenCV: the centre of the
+top-left pixel is (0, 0).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import asdict, dataclass
-from typing import Any, NamedTuple
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -50,6 +51,8 @@ class CameraModel(ABC):
     v0: float = number(-MAX_FOCAL_PX, MAX_FOCAL_PX)
     width: int = integer(1, MAX_PIXELS)
     height: int = integer(1, MAX_PIXELS)
+    logged_when_set: ClassVar[tuple[str, ...]] = ()
+    """Fields left out of ``description`` (and of an experiment's JSON) at their default."""
 
     def __post_init__(self) -> None:
         if self.fu <= 0 or self.fv <= 0:
@@ -122,5 +125,9 @@ class CameraModel(ABC):
     def description(self) -> dict[str, Any]:
         """What a log says of the camera (``replicate.log.RunDescription.camera``): its
         model's name and its parameters, ``{"model": kind, **fields}``; read back by
-        ``replicate.cameras.described_camera``."""
-        return {"model": self.kind, **asdict(self)}
+        ``replicate.cameras.described_camera``. A field of its ``logged_when_set`` (keys
+        added since the first logs) is left out at its default, so that a camera without
+        them writes the bytes it always wrote."""
+        quiet = [f.name for f in fields(self) if f.name in self.logged_when_set
+                 and getattr(self, f.name) == f.default]  # fmt: skip
+        return {"model": self.kind, **{k: v for k, v in asdict(self).items() if k not in quiet}}

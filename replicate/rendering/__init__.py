@@ -49,8 +49,9 @@ class Renderer(Protocol):
 
 def renderer_for(camera: CameraModel, supersampling: int = 2, kind: str = "auto") -> Renderer:
     """The renderer of a camera: perspective for a pinhole (``CameraModel.perspective``), else
-    the cube-map fish-eye, remapped through the model's ``lift`` (its faces drawn by the same
-    renderer), drawn by the renderer ``kind`` (``RENDERERS``).
+    (a fish-eye, or a perspective camera with lens distortion) the cube map remapped through
+    the model's ``lift`` (its faces drawn by the same renderer), drawn by the renderer
+    ``kind`` (``RENDERERS``).
     ``auto`` without OpenGL says why on stderr, in one line, once per process; ``gl`` without
     it raises RuntimeError, with the reason and the packages that enable it."""
     if kind not in RENDERERS:

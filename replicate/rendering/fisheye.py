@@ -1,5 +1,7 @@
 """Fish-eye images of a pybullet scene, through a cube map of perspective renders: the images
-of any camera model that is not a pinhole (``CameraModel.perspective``), through its ``lift``.
+of any camera model that is not a pinhole (``CameraModel.perspective``), through its ``lift``:
+the fish-eye, and the perspective camera with lens distortion (whose rays all fall on the
+front face when its image spans less than 90 degrees).
 
 The paper's fish-eye (docs/conventions.md §2.2, xi_m = 1.71) sees up to about 85 degrees off its
 axis, more
