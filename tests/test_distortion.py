@@ -6,6 +6,7 @@ only where set, published to Foxglove as plumb_bob, and servoed on."""
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import replace
 
@@ -168,7 +169,7 @@ def test_the_robot_publishes_the_true_distortion(tmp_path):
     assert calibration["K"] == PERSPECTIVE.K.ravel().tolist()
     metadata = read_metadata(log)
     assert metadata["experiment"]["camera"]["k1"] == -0.05
-    assert '"k1": 0.0' in metadata["believed_camera"]
+    assert described_camera(json.loads(metadata["believed_camera"])) == PERSPECTIVE
 
 
 @pytest.mark.parametrize("believed", ["", PINHOLE_BELIEF])

@@ -168,18 +168,19 @@ def _n_points(value: str) -> int:
 
 def _camera(camera: dict[str, Any], key: str) -> dict[str, Any]:
     """A camera description: ``model``, a registered name (``CAMERA_MODELS``; an older log
-    names none), and the parameters of its class, checked."""
+    names none), and the parameters of its class, checked (those of its ``logged_when_set``
+    may be absent: at their defaults)."""
     name = camera.get("model")
     if "model" in camera and not (isinstance(name, str) and name in CAMERA_MODELS):
         names = ", ".join(CAMERA_MODELS)
         raise Foreign(f"{key}.model", f"is {str(name)[:20]!r}, not a camera model ({names})")
     model_class = camera_class(name)
     parameters = {f.name for f in fields(model_class)}
-    missing = sorted(parameters - set(camera))
+    missing = sorted(parameters - set(camera) - set(model_class.logged_when_set))
     if missing or set(camera) - parameters - {"model"}:
         problem = f"lacks {missing[0]!r}" if missing else "has keys a camera does not have"
         raise Foreign(key, problem)
-    values = {p: number(camera[p], f"{key}.{p}") for p in parameters}
+    values = {p: number(camera[p], f"{key}.{p}") for p in parameters & set(camera)}
     if not all(np.isfinite(list(values.values()))):
         raise Foreign(key, "has a parameter that is not finite")
     try:
