@@ -18,7 +18,7 @@ from helpers import PERSPECTIVE
 from test_error_sources import SOURCE, experiment, logged
 from test_rendering import image_centroid, looking_at_target
 
-from replicate.analysis.load import read_messages, read_metadata
+from replicate.analysis.load import load_log, read_messages, read_metadata
 from replicate.cameras import described_camera
 from replicate.config import ExperimentError
 from replicate.experiments import EXPERIMENTS_DIR, parse
@@ -170,6 +170,7 @@ def test_the_robot_publishes_the_true_distortion(tmp_path):
     metadata = read_metadata(log)
     assert metadata["experiment"]["camera"]["k1"] == -0.05
     assert described_camera(json.loads(metadata["believed_camera"])) == PERSPECTIVE
+    assert described_camera(load_log(log).description.camera) == BARREL  # read back
 
 
 @pytest.mark.parametrize("believed", ["", PINHOLE_BELIEF])
