@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterable
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +59,8 @@ def synthetic_log(
     dt, n_joints = 0.1, len(description.joint_names)
     translations = np.linspace([0.05, -0.03, -0.2], list(end), steps)
     rotations = np.linspace([0.0, 0.0, 0.3], [0.0, 0.0, 0.0], steps)
-    experiment = {"name": name, "title": "synthetic", "camera": asdict(camera)}
+    parameters = {k: v for k, v in camera.description().items() if k != "model"}
+    experiment = {"name": name, "title": "synthetic", "camera": parameters}  # as logged
     with Recorder(path, json.dumps(experiment), description) as rec:
         for k, (translation, theta_u) in enumerate(zip(translations, rotations, strict=True)):
             t, last = k * dt, k == steps - 1

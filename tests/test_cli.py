@@ -145,6 +145,10 @@ BAD_FILES = {
         A1 + "\n[camera.believed]\np1 = 0.5\n",
         "camera.believed.p1 must be in [-0.1, 0.1]",
     ),
+    "a believed lens that folds the image": (
+        A1 + "\n[camera.believed]\nk1 = -1.0\n",
+        "camera.believed: the distortion k1, k2, k3 folds the image over itself",
+    ),
     "a believed nan k2": (A1 + "\n[camera.believed]\nk2 = nan\n", "finite number"),
     "a fish-eye's distortion": (
         edited("height = 480", "height = 480\nk1 = 0.1").replace(

@@ -14,7 +14,7 @@ from dataclasses import Field, fields, replace
 from typing import Any
 
 from replicate.cameras.base import CameraModel
-from replicate.config import Table, key_of, read_fields
+from replicate.config import ExperimentError, Table, key_of, read_fields
 from replicate.registry import Registry
 
 CAMERA_MODELS: Registry[type[CameraModel]] = Registry("camera model")
@@ -58,7 +58,10 @@ def read_believed(c: Table, camera: CameraModel) -> CameraModel | None:
         b.ranges.setdefault(key, row)
     values = {f.name: key_of(f).read(b, f.name, getattr(camera, f.name))
               for f in calibration_fields(camera)}  # fmt: skip
-    believed = replace(camera, **values)
+    try:
+        believed = replace(camera, **values)
+    except ExperimentError as exc:  # a lens that folds the image: say which camera's
+        raise ExperimentError(f"camera.believed{str(exc).removeprefix('camera')}") from None
     b.done()
     return None if believed == camera else believed
 
