@@ -15,6 +15,7 @@ import numpy as np
 import pybullet as p
 import pytest
 from helpers import PERSPECTIVE
+from test_batch import assert_same_run
 from test_error_sources import SOURCE, experiment, logged
 from test_rendering import image_centroid, looking_at_target
 
@@ -190,6 +191,12 @@ def test_an_uncorrected_lens_changes_the_path_not_the_goal(tmp_path):
     uncorrected = read_messages(logged(pinhole, "sp", tmp_path / "b.mcap")[1], "/servo")
     assert corrected[0]["s_star"] != uncorrected[0]["s_star"]  # lifted by the belief
     assert corrected[5]["v"] != uncorrected[5]["v"]
+
+
+@pytest.mark.parametrize("believed", ["", PINHOLE_BELIEF])
+def test_the_batch_follows_the_one_run_loop_through_a_lens(tmp_path, believed):
+    """The batch simulator (sweeps, studies) senses through the lens as one run does."""
+    assert_same_run(distorted("A1", believed=believed), "sp", tmp_path)
 
 
 @pytest.mark.slow
