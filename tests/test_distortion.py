@@ -17,6 +17,7 @@ import pytest
 from helpers import PERSPECTIVE
 from test_batch import assert_same_run
 from test_error_sources import SOURCE, experiment, logged
+from test_gl import needs_gl
 from test_rendering import image_centroid, looking_at_target
 
 from replicate.analysis.load import load_log, read_messages, read_metadata
@@ -33,7 +34,8 @@ STRONG = replace(PERSPECTIVE, k1=-0.3, k2=0.1, p1=0.002, p2=-0.001, k3=-0.02)
 PINCUSHION = replace(PERSPECTIVE, k1=0.2, k2=-0.05)
 DISTORTED = [BARREL, STRONG, PINCUSHION]
 RESIDUAL_PX = 1e-6  # lift's pixel residual over the image (the brief's bound)
-FISHEYE_WORST_PX = 0.25  # the remapped render's bound (test_fisheye_centroids_over_random_poses)
+FISHEYE_WORST_PX = {"tiny": 0.25, "gl": 0.07}  # the remapped render's bounds, worst and RMS
+FISHEYE_RMS_PX = {"tiny": np.inf, "gl": 0.03}  # (test_rendering.py's and test_gl.py's fish-eye)
 FISHEYE_DOT_PX = 0.15  # one face-on disc (test_fisheye_dot_lands_where_predicted)
 K1_BARREL = "\nk1 = -0.05"
 PINHOLE_BELIEF = "[camera.believed]\nk1 = 0.0\n"  # the lens uncorrected
@@ -136,10 +138,12 @@ def test_a_distorted_dot_lands_where_predicted(client, uv):
 
 
 @pytest.mark.parametrize("camera", [BARREL, STRONG])
-def test_distorted_centroids_over_random_poses(client, camera):
+@pytest.mark.parametrize("kind", ["tiny", pytest.param("gl", marks=needs_gl)])
+def test_distorted_centroids_over_random_poses(client, camera, kind):
     """The poses of test_rendering's random draw; the truth is each disc's area centroid
-    through the lens (the lens moves a disc's centroid off its centre's image)."""
-    renderer = FisheyeRenderer(camera)
+    through the lens (the lens moves a disc's centroid off its centre's image); the bounds
+    the fish-eye's, which goes through the same remap (worst; with OpenGL, RMS too)."""
+    renderer = renderer_for(camera, kind=kind)
     rng = np.random.default_rng(2)
     errors = []
     for _ in range(50):
@@ -150,8 +154,9 @@ def test_distorted_centroids_over_random_poses(client, camera):
         gaps = np.linalg.norm(truth[:, None] - dots.centroids[None], axis=-1)
         errors.append(gaps.min(axis=1))
     errors = np.concatenate(errors)
-    print(f"{camera.D}: worst {errors.max():.3f} px, RMS {np.sqrt(np.mean(errors**2)):.3f} px")
-    assert errors.max() < FISHEYE_WORST_PX
+    rms, worst = np.sqrt(np.mean(errors**2)), errors.max()
+    print(f"{kind} {camera.D}: worst {worst:.3f} px, RMS {rms:.3f} px")
+    assert worst < FISHEYE_WORST_PX[kind] and rms <= FISHEYE_RMS_PX[kind]
 
 
 @pytest.mark.parametrize("name, stop", [("A1", {}), ("B4", {"max_steps": 3})])
