@@ -2,7 +2,7 @@
 sensing) against its numpy reference, bit for bit: statuses, steps, final errors, final
 poses and the poses of every step, on the A-series and their edge cases."""
 
-from dataclasses import asdict, replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -100,7 +100,9 @@ def test_image_border_perspective_and_fish_eye(features, xi_m):
     exp = resolve("A1")
     exp = replace(
         exp,
-        camera=UnifiedCamera(**{**asdict(exp.camera), "xi_m": xi_m}),
+        camera=UnifiedCamera(
+            **{f.name: getattr(exp.camera, f.name) for f in fields(UnifiedCamera)} | {"xi_m": xi_m}
+        ),
         stop=replace(exp.stop, in_image=True, max_steps=300),
     )
     assert_bit_identical(exp, features, sampled(150, 90.0, 0.5))
