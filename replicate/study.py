@@ -2,20 +2,8 @@
 
 A study file (docs/studies.md) names a base robot experiment (1..5 or a file), the feature
 sets, the number of runs, the seed, and the factors drawn per run, each with its
-distribution and range:
-
-- ``hand_eye_translation_mm``, ``hand_eye_rotation_deg``: the hand-eye calibration error.
-  The controller believes ``eMc_hat = eMc E``, with ``E`` (``cMc_hat``, the believed camera
-  in the true camera's frame) a translation of the drawn length along a uniform direction
-  and a rotation of the drawn angle about a uniform axis; a study that draws either
-  replaces the base's believed mounting (the other magnitude then 0 unless drawn too);
-- ``pixel_noise_px``: Gaussian noise of that sigma on every measured pixel coordinate
-  (``faults.pixel_noise_px``);
-- ``initial_rotation_deg``, ``initial_translation_mm``: the initial pose perturbed,
-  ``c*Mc' = c*Mc P``, ``P`` a rotation of the drawn angle about a uniform axis and a
-  translation of the drawn length along a uniform direction (in the initial camera frame);
-- ``depth_scale``: the desired depth of the controller's matrix multiplied by the drawn
-  factor (``control.depth_scale``, the same for every point; 1: the base's estimate).
+distribution and range (the factors, and what each changes: ``replicate.study_factors``); its
+``map``, two factors drawn against each other on the figure.
 
 Every factor of run r draws from its own generator, seeded from (study seed, r, the
 factor's index in ``FACTORS``) through numpy's SeedSequence, and the run's pixel noise from
@@ -47,7 +35,6 @@ import numpy as np
 from replicate.config import (
     MAX_SEED,
     ExperimentError,
-    Pose,
     Table,
     check_option,
     choice,
@@ -63,10 +50,10 @@ from replicate.config import (
 from replicate.experiment import plain_name
 from replicate.experiments import EXPERIMENTS_DIR, Experiment, read_toml, resolve
 from replicate.features import FEATURE_SETS
-from replicate.geometry import Array, inverse, pose, theta_u
 from replicate.platforms import PLATFORMS
 from replicate.renderers import RENDERERS
 from replicate.stopping import MAX_STEPS
+from replicate.study_factors import FACTORS, Draw, unit
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -74,26 +61,6 @@ if TYPE_CHECKING:
     from replicate.executor import Call, Runner, Stop
 
 
-@dataclass(frozen=True)
-class FactorKind:
-    """A factor a study can draw: its unit, the largest range it takes, and whether it is
-    a magnitude with a uniform random direction (and axis)."""
-
-    low: float
-    high: float
-    directed: bool
-    what: str
-
-
-FACTORS: dict[str, FactorKind] = {
-    "hand_eye_translation_mm": FactorKind(0.0, 100.0, True, "hand-eye translation error (mm)"),
-    "hand_eye_rotation_deg": FactorKind(0.0, 30.0, True, "hand-eye rotation error (deg)"),
-    "pixel_noise_px": FactorKind(0.0, 10.0, False, "pixel noise sigma (px)"),
-    "initial_rotation_deg": FactorKind(0.0, 90.0, True, "initial-pose rotation (deg)"),
-    "initial_translation_mm": FactorKind(0.0, 500.0, True, "initial-pose translation (mm)"),
-    "depth_scale": FactorKind(0.1, 10.0, False, "desired-depth factor of Lhat"),
-}
-"""The factors, in the order of their generators' indices (never reorder: append)."""
 DISTRIBUTIONS = ("uniform", "loguniform")
 NOISE_STREAM = 1000
 """The SeedSequence key of a run's pixel noise (beside the factors' indices)."""
@@ -118,6 +85,8 @@ class Factor:
     high: float = 0.0
 
     def draw(self, rng: np.random.Generator) -> float:
+        if FACTORS[self.name].integer:
+            return float(rng.integers(int(self.low), int(self.high), endpoint=True))
         if self.distribution == "loguniform":
             return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
         return float(rng.uniform(self.low, self.high))
@@ -128,13 +97,16 @@ class Factor:
         kind = FACTORS[name]
         f = t.table(name)
         distribution = read_field(Factor, "distribution", f)
-        f.note("range", "list of 2 numbers", f"{kind.low:g} <= low <= high <= {kind.high:g}")
-        low, high = f.vector("range", 2, high=kind.high)
-        if not kind.low <= low <= high <= kind.high:
+        f.note("range", kind.range_kind(), kind.bounds())
+        low, high = f.vector("range", 2, high=max(abs(kind.low), abs(kind.high)))
+        if not (kind.low < low if kind.above else kind.low <= low) or not low <= high <= kind.high:
             raise ExperimentError(
-                f"{f.where}.range: expected {kind.low:g} <= low <= high <= {kind.high:g} "
-                f"({kind.what}), got [{low:g}, {high:g}]"
+                f"{f.where}.range: expected {kind.bounds()} ({kind.what}), got [{low:g}, {high:g}]"
             )
+        if kind.integer and not (low.is_integer() and high.is_integer()):
+            raise ExperimentError(f"{f.where}.range: expected integers ({kind.what})")
+        if distribution == "loguniform" and kind.integer:
+            raise ExperimentError(f"{f.where}.distribution: {name} draws integers; use uniform")
         if distribution == "loguniform" and low <= 0:
             raise ExperimentError(f"{f.where}.range: a loguniform factor needs low > 0")
         f.done()
@@ -149,6 +121,15 @@ def _features(t: Table, key: str, default: Any) -> tuple[str, ...]:
             f"features: expected distinct names drawn from {', '.join(FEATURE_SETS.names())}"
         )
     return tuple(features)
+
+
+def _map(t: Table, key: str, default: Any) -> tuple[str, str] | None:
+    names = t.get(key, list, default)
+    drawn = t.data.get("factors", {})
+    known = names is None or all(isinstance(n, str) and n in drawn for n in names)
+    if not known or (names is not None and (len(names) != 2 or names[0] == names[1])):
+        raise ExperimentError(f"{key}: expected two different factors of the study's [factors]")
+    return None if names is None else tuple(names)
 
 
 def _factors(t: Table, key: str, default: Any) -> tuple[Factor, ...]:
@@ -183,6 +164,9 @@ class Study:
     reference: bool = flag(True)  # run -1: the base experiment as it is
     max_steps: int | None = integer(1, MAX_STEPS, None)  # the base's stop.max_steps replaced
     renderer: str | None = choice(RENDERERS, None)  # None: the base's
+    map: tuple[str, str] | None = custom(  # drawn against each other on the figure's map row
+        "list of 2 names", "two factors of the study", _map, None
+    )
 
     def with_options(self, n: int | None, seed: int | None) -> Study:
         """The study with --n and --seed where given, checked as the file's are."""
@@ -194,7 +178,12 @@ class Study:
         return [REFERENCE_RUN] * self.reference + list(range(self.n))
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True)
+        """The study as JSON (its table's metadata), ``map`` only where set: a study without
+        one writes what it wrote before the key."""
+        data = asdict(self)
+        if self.map is None:
+            del data["map"]
+        return json.dumps(data, sort_keys=True)
 
     @staticmethod
     def read(t: Table) -> Study:
@@ -209,8 +198,7 @@ def study_keys() -> dict[str, tuple[str, str, str]]:
     rows = key_rows(Study)
     for name, kind in FACTORS.items():
         rows |= key_rows(Factor, f"factors.{name}.")
-        bounds = f"{kind.low:g} <= low <= high <= {kind.high:g}"
-        rows[f"factors.{name}.range"] = ("list of 2 numbers", bounds, "required")
+        rows[f"factors.{name}.range"] = (kind.range_kind(), kind.bounds(), "required")
     return rows
 
 
@@ -250,6 +238,10 @@ def base_experiment(study: Study, folder: Path) -> Experiment:
             f"experiment: {exp.name} is a free-camera experiment; studies run robot "
             "experiments (1..5 or an arm .toml); for the free camera use replicate sweep"
         )
+    for factor in study.factors:
+        why = FACTORS[factor.name].refuse(exp, factor.low, factor.high)
+        if why is not None:
+            raise ExperimentError(f"factors.{factor.name}: {why}")
     if study.renderer is not None:
         exp = replace(exp, platform_config=replace(exp.platform_config, renderer=study.renderer))
     if study.max_steps is not None:
@@ -262,82 +254,38 @@ def generator(seed: int, run: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(run + 1, stream)))
 
 
-def _unit(rng: np.random.Generator) -> Array:
-    v = rng.normal(size=3)
-    return v / np.linalg.norm(v)
-
-
-@dataclass(frozen=True)
-class Draw:
-    """One run's factors: each magnitude, and the unit direction of a directed one."""
-
-    values: dict[str, float]
-    directions: dict[str, Array]
-    noise_seed: int
-
-
 def draw(study: Study, run: int) -> Draw:
     """The factors of run ``run`` (none for the reference run)."""
     values, directions = {}, {}
     for factor in study.factors if run != REFERENCE_RUN else ():
         rng = generator(study.seed, run, list(FACTORS).index(factor.name))
         values[factor.name] = factor.draw(rng)
-        if FACTORS[factor.name].directed:
-            directions[factor.name] = _unit(rng)
+        if FACTORS[factor.name].directions:
+            directions[factor.name] = unit(rng, FACTORS[factor.name].directions)
     noise = generator(study.seed, run, NOISE_STREAM).integers(0, MAX_SEED, endpoint=True)
     return Draw(values, directions, int(noise))
 
 
-def _vector(d: Draw, name: str, unit: float) -> Array:
-    return d.directions[name] * d.values[name] * unit if name in d.values else np.zeros(3)
-
-
-def _pose_of(M: Array) -> Pose:
-    return Pose(M[:3, 3].copy(), theta_u(M[:3, :3]))
-
-
 def variant(exp: Experiment, study: Study, d: Draw, keep_images: bool) -> Experiment:
-    """The base experiment with run ``d``'s factors; no images logged unless ``keep_images``
-    (a kept log keeps the base's image_every)."""
+    """The base experiment with run ``d``'s factors, each applied once (a pair drawn as one
+    pose, once for both); no images logged unless ``keep_images`` (a kept log keeps the
+    base's image_every)."""
     config = exp.platform_config
-    names = set(d.values)
-    if names & {"hand_eye_translation_mm", "hand_eye_rotation_deg"}:
-        cMc_hat = pose(
-            _vector(d, "hand_eye_translation_mm", 1e-3),
-            _vector(d, "hand_eye_rotation_deg", math.radians(1.0)),
-        )
-        config = replace(config, believed_eMc=_pose_of(config.true_eMc.M @ cMc_hat))
     if not keep_images:
         config = replace(config, image_every=0)
     exp = replace(exp, platform_config=config, seed=d.noise_seed)
-    if "pixel_noise_px" in names:
-        exp = replace(exp, faults=replace(exp.faults, pixel_noise_px=d.values["pixel_noise_px"]))
-    if names & {"initial_rotation_deg", "initial_translation_mm"}:
-        P = pose(
-            _vector(d, "initial_translation_mm", 1e-3),
-            _vector(d, "initial_rotation_deg", math.radians(1.0)),
-        )
-        exp = replace(exp, cdMc=_pose_of(exp.cdMc.M @ P))
-    if "depth_scale" in names:
-        scale = np.full(len(exp.points), d.values["depth_scale"])
-        exp = replace(exp, control=replace(exp.control, depth_scale=scale))
+    applied = set()
+    for name in d.values:
+        apply = FACTORS[name].apply
+        if apply not in applied:
+            exp = apply(exp, d, name)
+            applied.add(apply)
     return exp
 
 
 def base_factors(exp: Experiment, study: Study) -> dict[str, float]:
     """The factors' values in the base experiment itself (the reference run's row)."""
-    config = exp.platform_config
-    cMc_hat = inverse(config.true_eMc.M) @ config.believed_eMc.M
-    scale = exp.control.depth_scale
-    values = {
-        "hand_eye_translation_mm": float(np.linalg.norm(cMc_hat[:3, 3]) * 1e3),
-        "hand_eye_rotation_deg": float(np.degrees(np.linalg.norm(theta_u(cMc_hat[:3, :3])))),
-        "pixel_noise_px": float(exp.faults.pixel_noise_px),
-        "initial_rotation_deg": 0.0,
-        "initial_translation_mm": 0.0,
-        "depth_scale": 1.0 if scale is None else float(np.mean(scale)),
-    }
-    return {f.name: values[f.name] for f in study.factors}
+    return {f.name: FACTORS[f.name].base(exp) for f in study.factors}
 
 
 @dataclass(frozen=True)

@@ -126,7 +126,8 @@ def read_table(path: Path) -> tuple[pd.DataFrame, Study, str]:
         ) from None
     s = meta["study"]
     factors = tuple(Factor(**f) for f in s.pop("factors"))
-    study = Study(**{**s, "features": tuple(s["features"]), "factors": factors})
+    pair = {"map": tuple(s["map"])} if "map" in s else {}
+    study = Study(**{**s, "features": tuple(s["features"]), "factors": factors, **pair})
     return df, study, meta["experiment"]
 
 
