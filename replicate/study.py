@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from replicate.config import (
+    LIMIT,
     MAX_SEED,
     ExperimentError,
     Table,
@@ -98,7 +99,7 @@ class Factor:
         f = t.table(name)
         distribution = read_field(Factor, "distribution", f)
         f.note("range", kind.range_kind(), kind.bounds())
-        low, high = f.vector("range", 2, high=max(abs(kind.low), abs(kind.high)))
+        low, high = f.vector("range", 2, high=LIMIT)  # finite; the factor's bounds below
         if not (kind.low < low if kind.above else kind.low <= low) or not low <= high <= kind.high:
             raise ExperimentError(
                 f"{f.where}.range: expected {kind.bounds()} ({kind.what}), got [{low:g}, {high:g}]"

@@ -1,7 +1,10 @@
 """A study's figure: one row per factor, three panels each, every feature set on them:
 the converged share by bin of the factor, the final pose error and the smooth max |v|
 (metrics.SMOOTH_S average) of every run against the factor, the reference run (the base
-experiment as it is: the paper's single run) marked with a star."""
+experiment as it is: the paper's single run) marked with a star; and, for a study with a
+``map``, a last row drawing its two factors against each other: per feature set every run
+coloured by its final translation error, and, with two sets, which of the paired runs
+ended within 1 mm and 0.1 deg of the desired pose."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ import pandas as pd
 from replicate.analysis.metrics import SMOOTH_S
 from replicate.status import Status
 from replicate.study import FACTORS, REFERENCE_RUN, REFUSED, Study
-from replicate.study_report import VELOCITY, by_bin, drawn, edges, slopes
+from replicate.study_report import VELOCITY, by_bin, drawn, edges, slopes, within
 from replicate.sweep_report import OUTPUTS, _write
 
 PNG_TEXT = {"Software": OUTPUTS[b"replicate.study"]}
@@ -25,11 +28,13 @@ def plot(df: pd.DataFrame, study: Study, exp: str, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = len(study.factors)
+    rows = len(study.factors) + (study.map is not None)
     fig, axes = plt.subplots(rows, 3, figsize=(14, 3.6 * rows), squeeze=False)
+    if study.map is not None:
+        _map(fig, axes[-1], df, study)
     fits = slopes(df, study)
     colours = {f: f"C{i}" for i, f in enumerate(study.features)}
-    for ax_row, factor in zip(axes, study.factors, strict=True):
+    for ax_row, factor in zip(axes, study.factors, strict=False):
         _rates(ax_row[0], df, study, factor, colours)
         for features in study.features:
             fit = fits[(fits["features"] == features) & (fits["factor"] == factor.name)]
@@ -106,3 +111,68 @@ def _reference(
             ref[x], scale * ref[y], s=180, marker="*", color=colour, edgecolor="k",
             zorder=5, label=f"{exp} as it is, s_{features}",
         )  # fmt: skip
+
+
+PAIRED = (
+    ("both", "tab:green", "o"), ("s_{0} only", "tab:blue", ">"), ("s_{1} only", "tab:orange", "<"),
+    ("neither", "tab:red", "x"),
+)  # fmt: skip
+"""The paired runs of two sets by which ended within 1 mm and 0.1 deg: name, colour, marker."""
+
+
+def _map(fig, row, df: pd.DataFrame, study: Study) -> None:
+    """The map row (module docstring): one panel per feature set, then the paired one."""
+    from matplotlib.colors import LogNorm
+
+    x, y = study.map
+    runs = drawn(df)
+    runs = runs[runs["outcome"] != REFUSED]
+    error = runs["final_translation_mm"]
+    positive = error[error > 0]
+    norm = LogNorm(positive.min(), positive.max()) if len(positive) else None
+    for ax, features in zip(row, study.features, strict=False):
+        of = runs[runs["features"] == features]
+        ok = of["outcome"] == Status.CONVERGED
+        points = ax.scatter(
+            of[x][ok], of[y][ok], c=of["final_translation_mm"][ok], norm=norm, s=28,
+            cmap="viridis", label="converged",
+        )  # fmt: skip
+        ax.scatter(
+            of[x][~ok], of[y][~ok], c=of["final_translation_mm"][~ok], norm=norm, s=40,
+            marker="x", cmap="viridis", label="not converged",
+        )  # fmt: skip
+        fig.colorbar(points, ax=ax, label="final translation error (mm)")
+        ax.set_title(f"s_{features}", fontsize=9)
+        ax.legend(fontsize=7)
+    if len(study.features) == 2:
+        _paired(row[2], runs, study)
+    for ax in row[: len(study.features) + (len(study.features) == 2)]:
+        _map_axes(ax, study)
+    for ax in row[len(study.features) + (len(study.features) == 2) :]:
+        ax.set_axis_off()
+
+
+def _paired(ax, runs: pd.DataFrame, study: Study) -> None:
+    """Which of each pair of runs ended within 1 mm and 0.1 deg (``within``)."""
+    x, y = study.map
+    a, b = (runs[runs["features"] == f].set_index("run") for f in study.features)
+    both = a.index.intersection(b.index)
+    a, b = within(a.loc[both]), within(b.loc[both])
+    kinds = (a & b, a & ~b, ~a & b, ~a & ~b)
+    where = runs[runs["features"] == study.features[0]].set_index("run").loc[both]
+    for kind, (name, colour, marker) in zip(kinds, PAIRED, strict=True):
+        label = f"{name.format(*study.features)} ({int(kind.sum())})"
+        ax.scatter(where[x][kind], where[y][kind], s=30, color=colour, marker=marker, label=label)
+    ax.set_title("within 1 mm and 0.1 deg of the desired pose", fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def _map_axes(ax, study: Study) -> None:
+    factors = {f.name: f for f in study.factors}
+    for name, set_label, set_scale in (
+        (study.map[0], ax.set_xlabel, ax.set_xscale), (study.map[1], ax.set_ylabel, ax.set_yscale),
+    ):  # fmt: skip
+        set_label(FACTORS[name].what)
+        if factors[name].distribution == "loguniform":
+            set_scale("log")
+    ax.grid(alpha=0.3)

@@ -132,7 +132,10 @@ def read_table(path: Path) -> tuple[pd.DataFrame, Study, str]:
 
 
 def edges(factor: Factor) -> np.ndarray:
-    """BINS equal bins over the factor's range (log-spaced for a loguniform one)."""
+    """BINS equal bins over the factor's range (log-spaced for a loguniform one); one per
+    value for an integer factor of at most BINS values."""
+    if FACTORS[factor.name].integer and factor.high - factor.low < BINS:
+        return np.arange(factor.low, factor.high + 2) - 0.5
     if factor.low == factor.high:
         return np.array([factor.low, factor.high])
     if factor.distribution == "loguniform":
@@ -176,8 +179,33 @@ def by_bin(df: pd.DataFrame, study: Study, factor: Factor) -> pd.DataFrame:
             }
         )
     out = pd.concat(frames, axis=1)
-    out.index = [f"{lo:.3g}-{hi:.3g}" for lo, hi in pairwise(e)] if len(e) > 2 else [f"{e[0]:g}"]
+    out.index = labels(factor, e)
     return out
+
+
+def labels(factor: Factor, e: np.ndarray) -> list[str]:
+    """The bins' names: their ranges, or the value of a bin of one value."""
+    if FACTORS[factor.name].integer and factor.high - factor.low < BINS:
+        return [f"{lo + 0.5:g}" for lo in e[:-1]]
+    return [f"{lo:.3g}-{hi:.3g}" for lo, hi in pairwise(e)] if len(e) > 2 else [f"{e[0]:g}"]
+
+
+def grid(df: pd.DataFrame, study: Study, features: str) -> pd.DataFrame:
+    """The share (%) of ``features``'s drawn runs within 1 mm and 0.1 deg of the desired
+    pose, per bin of the study's map: the first factor's bins down, the second's across,
+    with the runs per cell after a slash."""
+    (a, b) = (next(f for f in study.factors if f.name == name) for name in study.map)
+    runs = drawn(df)
+    runs = runs[runs["features"] == features].assign(reached=lambda d: within(d).astype(float))
+    rows = pd.cut(runs[a.name], edges(a), include_lowest=True, labels=labels(a, edges(a)))
+    columns = pd.cut(runs[b.name], edges(b), include_lowest=True, labels=labels(b, edges(b)))
+    g = runs.groupby([rows, columns], observed=False)["reached"]
+    share, count = (g.mean() * 100).unstack(), g.size().unstack()
+    cells = (
+        share.round().astype("Int64").astype(str).where(count > 0, "-") + "/" + count.astype(str)
+    )
+    cells.index.name, cells.columns.name = a.name, b.name
+    return cells
 
 
 def slopes(df: pd.DataFrame, study: Study) -> pd.DataFrame:
@@ -232,6 +260,12 @@ def summary(df: pd.DataFrame, study: Study, experiment: str) -> str:
         lines += ["", f"by {FACTORS[factor.name].what}", by_bin(df, study, factor).to_string(
             float_format=lambda x: f"{x:.3g}"
         )]  # fmt: skip
+    for features in study.features if study.map else ():
+        lines += [
+            "",
+            f"s_{features}: % within 1 mm and 0.1 deg / runs, by {' and '.join(study.map)}",
+        ]
+        lines.append(grid(df, study, features).to_string())
     fits = slopes(df, study)
     if not fits.empty:
         lines += ["", "max |v| (0.4 s average, mm/s) fitted on the factors, converged runs:"]

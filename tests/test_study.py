@@ -5,12 +5,15 @@ line with exit code 2 before anything runs."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -19,8 +22,9 @@ import pytest
 from replicate.cli import main
 from replicate.control import DepthModel
 from replicate.executor import local_runner
+from replicate.experiments import Experiment
 from replicate.geometry import inverse, theta_u
-from replicate.study import base_experiment, draw, load, run_study, variant
+from replicate.study import Draw, base_experiment, base_factors, draw, load, run_study, variant
 
 TINY = """
 name = "tiny"
@@ -191,3 +195,198 @@ def test_a_desired_depth_error_scales_the_estimated_ranges() -> None:
     exact = DepthModel("desired", 1.0, 0.5).ranges(p_s, None)
     np.testing.assert_array_equal(exact, 0.5 / p_s[:, 2])
     np.testing.assert_allclose(DepthModel("desired", 1.2, 0.5).ranges(p_s, None), 1.2 * exact)
+
+
+CAMERA = """
+name = "camera"
+title = "a tiny study of the new factors for the tests"
+experiment = "1"
+n = 2
+seed = 3
+max_steps = 6
+reference = false
+map = ["gain", "latency_steps"]
+[factors.focal_error]
+range = [-0.1, 0.1]
+[factors.principal_point_px]
+range = [0.0, 20.0]
+[factors.latency_steps]
+range = [0, 3]
+[factors.gain]
+distribution = "loguniform"
+range = [0.5, 4.0]
+"""
+
+
+FISHEYE = """
+name = "fisheye"
+title = "the fish-eye's model errors, for the tests"
+experiment = "5"
+n = 2
+seed = 3
+[factors.focal_error]
+range = [-0.1, 0.1]
+[factors.xi_m_error]
+range = [-0.2, 0.2]
+"""
+
+
+def _file(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _changes(a: Experiment, b: Experiment) -> dict[str, Any]:
+    """The top-level keys of two experiments' logged JSON whose values differ, with b's."""
+    ja, jb = json.loads(a.to_json()), json.loads(b.to_json())
+    return {k: jb.get(k) for k in ja.keys() | jb.keys() if ja.get(k) != jb.get(k)}
+
+
+def _alone(d: Draw, name: str) -> Draw:
+    """The draw ``d`` with factor ``name`` alone."""
+    directions = {k: v for k, v in d.directions.items() if k == name}
+    return Draw({name: d.values[name]}, directions, d.noise_seed)
+
+
+CALIBRATION = ("fu", "fv", "u0", "v0", "xi_m")
+
+
+@pytest.mark.parametrize(
+    ("study_text", "name", "keys"),
+    [
+        (CAMERA, "focal_error", {"fu", "fv"}),
+        (CAMERA, "principal_point_px", {"u0", "v0"}),
+        (FISHEYE, "xi_m_error", {"xi_m"}),
+        (FISHEYE, "focal_error", {"fu", "fv"}),
+    ],
+)
+def test_a_camera_factor_changes_the_believed_camera_alone(
+    tmp_path: Path, study_text: str, name: str, keys: set[str]
+) -> None:
+    study = load(_file(tmp_path, study_text))
+    exp = base_experiment(study, tmp_path)
+    d = draw(study, 1)
+    none = variant(exp, study, Draw({}, {}, d.noise_seed), keep_images=False)
+    v = variant(exp, study, _alone(d, name), keep_images=False)
+    assert set(_changes(none, v)) == {"believed_camera"}
+    assert v.camera == exp.camera  # the true camera renders, unchanged
+    believed, true = v.believed_camera, exp.camera
+    assert {k for k in CALIBRATION if getattr(believed, k) != getattr(true, k)} == keys
+    assert (believed.width, believed.height) == (true.width, true.height)
+    value = d.values[name]
+    if name == "focal_error":
+        assert believed.fu == pytest.approx(true.fu * (1 + value), rel=1e-15)
+        assert believed.fv == pytest.approx(true.fv * (1 + value), rel=1e-15)
+    if name == "principal_point_px":
+        offset = np.array([believed.u0 - true.u0, believed.v0 - true.v0])
+        assert np.linalg.norm(offset) == pytest.approx(value, rel=1e-12)
+        np.testing.assert_allclose(offset / value, d.directions[name], rtol=1e-12)
+    if name == "xi_m_error":
+        assert believed.xi_m == pytest.approx(1.71 + value, rel=1e-15)
+
+
+def test_latency_and_gain_change_their_keys_alone(tmp_path: Path) -> None:
+    study = load(_file(tmp_path, CAMERA))
+    exp = base_experiment(study, tmp_path)
+    d = draw(study, 0)
+    none = variant(exp, study, Draw({}, {}, d.noise_seed), keep_images=False)
+    latency = variant(exp, study, _alone(d, "latency_steps"), keep_images=False)
+    assert _changes(none, latency) == {"sensing": {"latency_steps": d.values["latency_steps"]}}
+    gain = variant(exp, study, _alone(d, "gain"), keep_images=False)
+    control = json.loads(none.to_json())["control"]
+    assert _changes(none, gain) == {"control": {**control, "gain": d.values["gain"]}}
+
+
+def test_the_reference_row_reads_the_base_belief(tmp_path: Path) -> None:
+    study = load(_file(tmp_path, CAMERA))
+    exp = base_experiment(study, tmp_path)
+    assert base_factors(exp, study) == {
+        "focal_error": 0.0, "principal_point_px": 0.0, "latency_steps": 0.0, "gain": 1.0
+    }  # fmt: skip
+    believed = replace(exp.camera, fu=660.0, fv=660.0, u0=exp.camera.u0 + 3, v0=exp.camera.v0 - 4)
+    values = base_factors(replace(exp, believed_camera=believed), study)
+    assert values["focal_error"] == pytest.approx(0.1) and values["principal_point_px"] == 5.0
+
+
+def test_camera_draws_are_deterministic_and_bounded(tmp_path: Path) -> None:
+    study = load(_file(tmp_path, CAMERA))
+    runs = [draw(study, r) for r in range(200)]
+    again = draw(study.with_options(3, None), 150)
+    assert again.values == runs[150].values
+    np.testing.assert_array_equal(
+        again.directions["principal_point_px"], runs[150].directions["principal_point_px"]
+    )
+    latency = {r.values["latency_steps"] for r in runs}
+    assert latency == {0.0, 1.0, 2.0, 3.0}  # integers, each end drawn
+    gains = np.array([r.values["gain"] for r in runs])
+    assert gains.min() >= 0.5 and gains.max() <= 4.0
+    # log-uniform: as many below sqrt(0.5 * 4) as above, within 4 sigma of 100
+    assert abs((gains < np.sqrt(2.0)).sum() - 100) < 4 * np.sqrt(50)
+    # a factor's draws depend on nothing but the seed and the run: not on the other factors
+    text = CAMERA.replace("[factors.latency_steps]\nrange = [0, 3]\n", "")
+    alone = load(_file(tmp_path, text.replace('map = ["gain", "latency_steps"]\n', "")))
+    assert [f.name for f in alone.factors] == ["focal_error", "principal_point_px", "gain"]
+    assert draw(alone, 7).values["gain"] == runs[7].values["gain"]
+    assert draw(study.with_options(None, 4), 7).values != runs[7].values
+
+
+@pytest.fixture(scope="module")
+def camera_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[pd.DataFrame, Path]:
+    folder = tmp_path_factory.mktemp("camera")
+    study = load(_file(folder, CAMERA))
+    logs = folder / "logs"
+    logs.mkdir()
+    exp = base_experiment(study, folder)
+    return run_study(exp, study, local_runner(1, renders=True), logs=logs), logs
+
+
+def test_the_runs_believe_the_drawn_camera(camera_runs: tuple[pd.DataFrame, Path]) -> None:
+    from replicate.analysis.load import load_log
+
+    table, logs = camera_runs
+    assert set(table["outcome"]) == {"max_steps"} and len(table) == 4
+    for row in table.itertuples():
+        log = load_log(logs / f"run-{row.run:05d}-{row.features}.mcap")
+        true, believed = log.description.camera, log.description.believed_camera
+        assert true == {**true, "fu": 600.0, "fv": 600.0, "u0": 320.0, "v0": 240.0}
+        assert believed["fu"] == pytest.approx(600.0 * (1 + row.focal_error), rel=1e-15)
+        assert believed["fv"] == believed["fu"]
+        offset = np.hypot(believed["u0"] - 320.0, believed["v0"] - 240.0)
+        assert offset == pytest.approx(row.principal_point_px, rel=1e-12)
+        assert log.experiment["sensing"]["latency_steps"] == row.latency_steps
+        assert log.experiment["control"]["gain"] == row.gain
+
+
+def test_two_workers_give_the_same_table_of_the_new_factors(
+    tmp_path: Path, camera_runs: tuple[pd.DataFrame, Path]
+) -> None:
+    study = load(_file(tmp_path, CAMERA))
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    exp = base_experiment(study, tmp_path)
+    two = run_study(exp, study, local_runner(2, renders=True), logs=logs)
+    pd.testing.assert_frame_equal(two, camera_runs[0])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("[factors.gain]", "[factors.xi_m_error]\nrange = [-0.1, 0.1]\n[factors.gain]"),
+         "factors.xi_m_error: B1 has a perspective camera, which has no xi_m"),
+        (("range = [0, 3]", "range = [0, 2.5]"), "factors.latency_steps.range: expected integers"),
+        (("range = [0.5, 4.0]", "range = [0.0, 4.0]"), "expected 0 < low <= high <= 1000"),
+        (("range = [-0.1, 0.1]", "range = [-0.6, 0.1]"), "expected -0.5 <= low <= high <= 0.5"),
+        (("map = [\"gain\", \"latency_steps\"]", "map = [\"gain\", \"depth_scale\"]"),
+         "map: expected two different factors of the study's [factors]"),
+    ],
+)  # fmt: skip
+def test_a_factor_that_cannot_apply_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: tuple[str, str], message: str
+) -> None:
+    path = _file(tmp_path, CAMERA.replace(*change))
+    out = tmp_path / "out.parquet"
+    assert main(["study", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert list(tmp_path.iterdir()) == [path]
