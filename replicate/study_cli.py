@@ -130,13 +130,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="a robot experiment run many times, its factors drawn at random",
         description="Runs a study file's base robot experiment N times with each of its "
         "feature sets, drawing per run the factors the file names (hand-eye error, pixel "
-        "noise, initial-pose perturbation, desired-depth error); writes one Parquet row per "
+        "noise, initial-pose perturbation, desired-depth error, the believed camera's focal "
+        "length, principal point and xi_m, latency, gain); writes one Parquet row per "
         "run and set, a PNG figure beside it and a summary (docs/studies.md). Ctrl-C or "
         "SIGTERM stops it, keeping the runs finished for --resume.",
     )
     p.add_argument(
         "study", nargs="?", help="a study file, or a shipped study by name (hand_eye_B1, noise_B4, "
-        "initial_pose_B4: experiments/studies/)",
+        "initial_pose_B4, intrinsics_B4, fisheye_model_B5, latency_gain_B4: experiments/studies/)",
     )  # fmt: skip
     p.add_argument("--n", type=int, help=f"runs, 1 to {MAX_RUNS:,} (default: the file's)")
     p.add_argument("--seed", type=int, help="seed of the draws, 0 to 2**63-1 (default: the file's)")

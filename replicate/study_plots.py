@@ -168,11 +168,17 @@ def _paired(ax, runs: pd.DataFrame, study: Study) -> None:
 
 
 def _map_axes(ax, study: Study) -> None:
+    """The map's axes: each factor's name, log-scaled for a loguniform one (ticks as %g)."""
+    from matplotlib.ticker import FormatStrFormatter
+
     factors = {f.name: f for f in study.factors}
-    for name, set_label, set_scale in (
-        (study.map[0], ax.set_xlabel, ax.set_xscale), (study.map[1], ax.set_ylabel, ax.set_yscale),
-    ):  # fmt: skip
+    for name, axis, set_label, set_scale in (
+        (study.map[0], ax.xaxis, ax.set_xlabel, ax.set_xscale),
+        (study.map[1], ax.yaxis, ax.set_ylabel, ax.set_yscale),
+    ):
         set_label(FACTORS[name].what)
         if factors[name].distribution == "loguniform":
             set_scale("log")
+            axis.set_major_formatter(FormatStrFormatter("%g"))
+            axis.set_minor_formatter(FormatStrFormatter("%g"))
     ax.grid(alpha=0.3)
