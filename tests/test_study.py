@@ -390,3 +390,24 @@ def test_a_factor_that_cannot_apply_is_refused_in_one_line(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert list(tmp_path.iterdir()) == [path]
+
+
+def test_a_table_with_a_map_reads_back_and_draws(
+    tmp_path: Path, camera_runs: tuple[pd.DataFrame, Path]
+) -> None:
+    from replicate import study_plots, study_report
+
+    study = load(_file(tmp_path, CAMERA))
+    exp = base_experiment(study, tmp_path)
+    out = tmp_path / "camera.parquet"
+    study_report.write_table(camera_runs[0], out, study, exp)
+    df, again, name = study_report.read_table(out)
+    assert again == study and name == "B1"
+    assert "map" not in json.loads(replace(study, map=None).to_json())  # older tables' bytes
+    text = study_report.summary(df, again, name)
+    assert "s_sp: % within 1 mm and 0.1 deg / runs, by gain and latency_steps" in text
+    cells = study_report.grid(df, again, "sp")
+    assert list(cells.columns) == ["0", "1", "2", "3"]  # one bin per latency step
+    assert sum(int(c.split("/")[1]) for c in cells.to_numpy().ravel()) == study.n
+    study_plots.plot(df, again, name, tmp_path / "camera.png")
+    assert (tmp_path / "camera.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
