@@ -348,8 +348,9 @@ def test_the_runs_believe_the_drawn_camera(camera_runs: tuple[pd.DataFrame, Path
     assert set(table["outcome"]) == {"max_steps"} and len(table) == 4
     for row in table.itertuples():
         log = load_log(logs / f"run-{row.run:05d}-{row.features}.mcap")
-        true, believed = log.description.camera, log.description.believed_camera
+        true, believed = log.description.camera, log.experiment["believed_camera"]
         assert true == {**true, "fu": 600.0, "fv": 600.0, "u0": 320.0, "v0": 240.0}
+        assert log.experiment["camera"] == {k: v for k, v in true.items() if k != "model"}
         assert believed["fu"] == pytest.approx(600.0 * (1 + row.focal_error), rel=1e-15)
         assert believed["fv"] == believed["fu"]
         offset = np.hypot(believed["u0"] - 320.0, believed["v0"] - 240.0)
