@@ -19,6 +19,9 @@ and why a base experiment cannot take it.
   fu, fv times (1 + e); believed (u0, v0) = true (u0, v0) + the drawn length along a
   uniform direction of the image plane; believed xi_m = true xi_m + e (a unified camera
   only). Each replaces the base's belief of its own keys and keeps its belief of the others;
+- ``k1``: the radial distortion of the TRUE camera's lens (a perspective camera), left
+  uncorrected: the true k1 is the base's plus e, the controller keeps its belief (the
+  base's camera, its k1 included, where it believes the true one);
 - ``latency_steps``: the measurements' latency in control steps ([sensing], an integer);
 - ``gain``: the gain lambda of the control law (``control.gain``, 1/s).
 """
@@ -32,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replicate.config import Pose
+from replicate.config import ExperimentError, Pose
 from replicate.control import MAX_GAIN
 from replicate.geometry import Array, inverse, pose, theta_u
 from replicate.sensing import MAX_LATENCY_STEPS
@@ -176,6 +179,27 @@ def _xi_m(c: CameraModel, e: float, u: Array | None) -> dict[str, float]:
     return {"xi_m": c.xi_m + e}
 
 
+def _lens(exp: Experiment, d: Draw, name: str) -> Experiment:
+    camera = replace(exp.camera, k1=exp.camera.k1 + d.values[name])
+    return replace(exp, camera=camera, believed_camera=_believed(exp))
+
+
+def _lens_fits(exp: Experiment, low: float, high: float) -> str | None:
+    """Why a true k1 of the base's plus [low, high] cannot apply: a camera with no lens
+    model (the unified one), or a lens that folds the image (PerspectiveCamera's check)."""
+    if exp.camera.kind != "perspective":
+        return (
+            f"{exp.name} has a {exp.camera.kind} camera, which has no k1; draw k1 on a "
+            "perspective experiment such as 4, or drop it"
+        )
+    for e in (low, high):
+        try:
+            replace(exp.camera, k1=exp.camera.k1 + e)
+        except (ValueError, ExperimentError) as exc:
+            return f"a true k1 of {exp.camera.k1 + e:g}: {exc}"
+    return None
+
+
 def _unified_only(exp: Experiment, low: float, high: float) -> str | None:
     """Why the xi_m error cannot apply to ``exp``'s camera: a perspective one, or a believed
     xi_m that would not be positive."""
@@ -230,6 +254,10 @@ FACTORS: dict[str, FactorKind] = {
     ),
     "gain": FactorKind(
         0.0, MAX_GAIN, "gain lambda (1/s)", _gain, lambda exp: exp.control.gain, above=True
+    ),
+    "k1": FactorKind(
+        -1.0, 1.0, "true lens distortion k1, uncorrected", _lens,
+        lambda exp: exp.camera.k1 - _believed(exp).k1, refuse=_lens_fits,
     ),
 }  # fmt: skip
 """The factors, in the order of their generators' indices (never reorder: append)."""

@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 
 from replicate.cli import main
+from replicate.config import ExperimentError
 from replicate.control import DepthModel
 from replicate.executor import local_runner
 from replicate.experiments import Experiment
@@ -286,6 +287,28 @@ def test_a_camera_factor_changes_the_believed_camera_alone(
         assert believed.xi_m == pytest.approx(1.71 + value, rel=1e-15)
 
 
+def test_the_lens_factor_distorts_the_true_camera_the_controller_keeps_its_belief(
+    tmp_path: Path,
+) -> None:
+    study = load(
+        _file(
+            tmp_path,
+            CAMERA.replace("[factors.gain]", "[factors.k1]\nrange = [-0.1, 0.1]\n[factors.gain]"),
+        )
+    )
+    exp = base_experiment(study, tmp_path)
+    d = draw(study, 1)
+    none = variant(exp, study, Draw({}, {}, d.noise_seed), keep_images=False)
+    v = variant(exp, study, _alone(d, "k1"), keep_images=False)
+    assert set(_changes(none, v)) == {"camera", "believed_camera"}
+    assert v.camera.k1 == d.values["k1"] != 0.0
+    assert v.believed_camera == exp.camera  # uncorrected: believed k1 = 0, as the base's
+    assert replace(v.camera, k1=0.0) == exp.camera  # nothing else of the lens changes
+    fisheye = load(_file(tmp_path, FISHEYE + "[factors.k1]\nrange = [-0.1, 0.1]\n"))
+    with pytest.raises(ExperimentError, match="B5 has a unified camera, which has no k1"):
+        base_experiment(fisheye, tmp_path)
+
+
 def test_latency_and_gain_change_their_keys_alone(tmp_path: Path) -> None:
     study = load(_file(tmp_path, CAMERA))
     exp = base_experiment(study, tmp_path)
@@ -376,6 +399,8 @@ def test_two_workers_give_the_same_table_of_the_new_factors(
         (("[factors.gain]", "[factors.xi_m_error]\nrange = [-0.1, 0.1]\n[factors.gain]"),
          "factors.xi_m_error: B1 has a perspective camera, which has no xi_m"),
         (("range = [0, 3]", "range = [0, 2.5]"), "factors.latency_steps.range: expected integers"),
+        (("[factors.gain]", "[factors.k1]\nrange = [-0.9, 0.0]\n[factors.gain]"),
+         "factors.k1: a true k1 of -0.9: "),
         (("range = [0.5, 4.0]", "range = [0.0, 4.0]"), "expected 0 < low <= high <= 1000"),
         (("range = [-0.1, 0.1]", "range = [-0.6, 0.1]"), "expected -0.5 <= low <= high <= 0.5"),
         (("map = [\"gain\", \"latency_steps\"]", "map = [\"gain\", \"depth_scale\"]"),
