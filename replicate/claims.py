@@ -10,8 +10,9 @@ read.
 A claim may need runs beyond its own: another feature set of the same experiment
 (``needs_sets``) or a *variant* of the experiment (``VARIANTS``: the same file with one
 thing changed, such as the exact hand-eye calibration), run and logged beside the others;
-it may be measured on a variant's run (``measured_on``). A table's name is its claim's
-kind, or any name with ``kind = "..."`` (a second claim of one kind).
+any claim may be measured on a variant's run (``variant = "..."``, its ``measured_on``).
+A table's name is its claim's kind, or any name with ``kind = "..."`` (a second claim of
+one kind).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Self
 
-from replicate.config import ExperimentError, Table, flag, key_rows, read_fields, text
+from replicate.config import ExperimentError, Table, choice, flag, key_rows, read_fields, text
 from replicate.registry import Registry
+from replicate.variants import VARIANTS
 
 MAX_CLAIMS = 64  # claims per feature set: a page of the paper, not a database
 MAX_NOTE = 600  # characters of a claim's note
@@ -32,18 +34,21 @@ class ClaimSpec:
     ``bound``, ``choice``, ``flag``). ``note`` (optional, in the file) says what a reader
     should know beside the verdict: why a bound is a judgement, or why the claim fails.
     ``counted = false`` (with a note saying why) shows a claim that cannot fail by
-    construction beside the others, outside the tally of claims that pass."""
+    construction beside the others, outside the tally of claims that pass. ``variant``
+    names the variant of the experiment whose run the claim is measured on (the
+    experiment's own by default)."""
 
     note: str = text("", max_length=MAX_NOTE)
     counted: bool = flag(True)  # in the tally; false for a claim that cannot fail
-    logged_when_set: ClassVar[tuple[str, ...]] = ("counted",)  # the first logs' bytes kept
+    variant: str = choice(("none", *VARIANTS), "none")  # measured on this variant's run
+    logged_when_set: ClassVar[tuple[str, ...]] = ("counted", "variant")  # older logs' bytes
     needs_sets: ClassVar[tuple[str, ...]] = ()  # other feature sets whose runs it compares
     needs_variant: ClassVar[str | None] = None  # a variant of the experiment it compares with
 
     @property
     def measured_on(self) -> str | None:
         """The variant whose run the claim is measured on (None: the experiment's own)."""
-        return None
+        return None if self.variant == "none" else self.variant
 
     @property
     def variants(self) -> tuple[str, ...]:

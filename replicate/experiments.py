@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from replicate import shipped
+from replicate.budget import BUDGET_KEYS, Budget
 from replicate.cameras import CAMERA_MODELS, CameraModel, believed_keys, read_camera
 from replicate.claims import claim_keys, variant_runs
 from replicate.config import (
@@ -50,7 +51,8 @@ EXPERIMENTS_DIR = shipped.EXPERIMENTS_DIR
 def file_keys() -> dict[str, tuple[str, str, str]]:
     """Every key an experiment file can hold, with its type, range and default, from the
     sections' fields alone (docs/experiment-format.md): the top level's, the paper's and
-    its claims', every camera model's and every platform's."""
+    its claims', every camera model's and every platform's, a cell file's and a budget
+    file's (``replicate.budget``)."""
     rows = key_rows(Experiment) | key_rows(Paper, "paper.") | claim_keys("paper.claims.<set>.")
     rows["camera.model"] = ("choice", ", ".join(CAMERA_MODELS.names()), "required")
     for name in CAMERA_MODELS:
@@ -60,7 +62,8 @@ def file_keys() -> dict[str, tuple[str, str, str]]:
             rows |= key_rows(PLATFORMS[name].config)
     cell = key_rows(Cell)  # the keys a robot experiment takes from its cell's file
     rows = {key: row for key, row in rows.items() if key not in cell}
-    return rows | key_rows(HandEye, "hand_eye.") | {CELL_KEYS + k: row for k, row in cell.items()}
+    rows |= key_rows(HandEye, "hand_eye.") | {CELL_KEYS + k: row for k, row in cell.items()}
+    return rows | key_rows(Budget, BUDGET_KEYS)
 
 
 def _check_features(

@@ -12,3 +12,4 @@ from replicate.registry import Registry
 
 VARIANTS: Registry[Callable[[Any], Any]] = Registry("variant")
 VARIANTS.add("exact_eMc", "replicate.platforms.arm_config:exact_hand_eye")
+VARIANTS.add("realistic", "replicate.budget:realistic")

@@ -33,6 +33,7 @@ class Claim:
     passed: bool | None
     note: str = ""
     counted: bool = True  # False: shown, outside the tally (it cannot fail by construction)
+    variant: str | None = None  # the variant whose run it was measured on (None: its own)
 
     @property
     def verdict(self) -> str:
@@ -107,13 +108,16 @@ class Check(ClaimSpec):
 
 
 def check(name: str, spec: Check, ev: Evidence, features: str) -> Claim:
-    """The claim ``name`` (its kind's ``spec``) checked on the run of ``features``."""
+    """The claim ``name`` (its kind's ``spec``) checked on the run of ``features``, or of
+    its variant where the claim is measured on one (``measured_on``)."""
+    on = spec.measured_on
+    criterion = spec.criterion() + ("" if on is None else f", in the {on} run")
     try:
         with np.errstate(all="ignore"):
-            measured, passed = spec.measure(ev, spec.other(ev, features, spec.measured_on))
+            measured, passed = spec.measure(ev, spec.other(ev, features, on))
     except Missing as exc:
-        return Claim(name, spec.criterion(), str(exc), None, spec.note, spec.counted)
-    return Claim(name, spec.criterion(), measured, bool(passed), spec.note, spec.counted)
+        return Claim(name, criterion, str(exc), None, spec.note, spec.counted, on)
+    return Claim(name, criterion, measured, bool(passed), spec.note, spec.counted, on)
 
 
 def check_all(ev: Evidence) -> list[tuple[str, Claim]]:

@@ -15,9 +15,8 @@ import numpy as np
 
 from replicate.analysis.claims.base import Check, Evidence, Run
 from replicate.analysis.claims.series import sign_changes
-from replicate.config import bound, choice
+from replicate.config import bound
 from replicate.geometry import Array, circumcircle, inverse, pose, transform_points
-from replicate.variants import VARIANTS
 
 
 def axis_distance(ev: Evidence, run: Run) -> tuple[Array, float]:
@@ -90,17 +89,11 @@ class StraightImagePaths(Check):
     first to its last pixel, over that segment's length (``metrics``)."""
 
     max_rel: float = bound(0.05, 0.0, 10.0)  # deviation over the segment's length
-    variant: str = choice(("none", *VARIANTS), "none")  # measured on this variant's run
-
-    @property
-    def measured_on(self) -> str | None:
-        return None if self.variant == "none" else self.variant
 
     def criterion(self) -> str:
-        on = "" if self.measured_on is None else f", in the {self.variant} run"
         return (
             f"every point's image path within {100 * self.max_rel:g} % of its length of the "
-            f"segment from its first to last pixel{on}"
+            "segment from its first to last pixel"
         )
 
     def measure(self, ev: Evidence, run: Run) -> tuple[str, bool]:
