@@ -90,15 +90,19 @@ def budget_path(name: str) -> Path:
     return Path(name) if Path(name).suffix == ".toml" else BUDGETS_DIR / f"{name}.toml"
 
 
-def load_budget(name: str) -> Budget:
-    """Read one budget file; a bad one is one ExperimentError line naming the file."""
+def load_budget(name: str, ranges: dict[str, tuple[str, str, str]] | None = None) -> Budget:
+    """Read one budget file (``ranges``, where given, receives its keys' types and ranges
+    under BUDGET_KEYS); a bad one is one ExperimentError line naming the file."""
     path = budget_path(name)
+    noted: dict[str, tuple[str, str, str]] = {}
     try:
-        t = Table(read_toml(path, "budget"), "")
+        t = Table(read_toml(path, "budget"), "", noted)
         budget = read_fields(Budget, t)
         t.done()
     except ExperimentError as exc:
         raise ExperimentError(f"budget file {path}: {exc}") from None
+    if ranges is not None:
+        ranges |= {BUDGET_KEYS + key: row for key, row in noted.items()}
     return budget
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from replicate.budget import BUDGETS_DIR, load_budget
 from replicate.config import Table
 from replicate.experiments import available, file_keys, parse
 from replicate.platforms.arm_config import cells
@@ -75,7 +76,15 @@ def read_by_the_readers() -> dict[str, tuple[str, str, str]]:
             for cell in cells():  # each cell's keys too, under CELL_KEYS
                 parse({**data, "cell": cell}, str(path), ranges)
         parse(data, str(path), ranges)
-    named = {"straight_with_exact_calibration": "straight_image_paths"}  # kind = "..."
+    for path in sorted(BUDGETS_DIR.glob("*.toml")):  # each budget's keys, under BUDGET_KEYS
+        load_budget(str(path), ranges)
+    named = {  # kind = "...": a claim named freely
+        name: claim["kind"]
+        for path in available()
+        for per_set in tomllib.loads(path.read_text())["paper"].get("claims", {}).values()
+        for name, claim in per_set.items()
+        if "kind" in claim
+    }
     read = {}
     for key, row in ranges.items():
         key = re.sub(r"^paper\.claims\.[^.]+\.", "paper.claims.<set>.", key)

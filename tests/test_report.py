@@ -197,11 +197,14 @@ def test_report_from_logs_reports_what_is_there_and_names_what_is_missing(
     args = ["report", "A4", "A2", "A1", "B1", "--from-logs", str(tmp_path), "-o", str(out), "-q"]
     assert main(args) == 0
     (line,) = capsys.readouterr().err.strip().splitlines()
-    missing = "A2-pp.mcap, A1-sp.mcap, A1-pp.mcap, B1-sp.mcap, B1-sp-exact_eMc.mcap"
-    assert f"5 of 8 logs missing from {tmp_path}, not reported: {missing}" in line
+    missing = (
+        "A2-pp.mcap, A1-sp.mcap, A1-pp.mcap, B1-sp.mcap, B1-sp-exact_eMc.mcap, "
+        "B1-sp-realistic.mcap"
+    )
+    assert f"6 of 9 logs missing from {tmp_path}, not reported: {missing}" in line
     assert f"`replicate report A1 A2 B1 --log-dir {tmp_path}`" in line
     page = out.read_text()
-    assert "<b>Partial report</b>: 5 logs were not found" in page and missing in page
+    assert "<b>Partial report</b>: 6 logs were not found" in page and missing in page
     assert list(sections(page)) == ["A4", "A2"] and "<td>s_pp</td>" not in sections(page)["A2"]
     assert main(["report", "A4", "--logs", str(tmp_path), "-o", str(out), "-q"]) == 0  # old name
     assert "Partial report" not in out.read_text()

@@ -157,10 +157,11 @@ def _report(
 def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
     """ "N of M claims pass" and each failing claim on one line; with --strict, exit 1 when
     one fails."""
-    from replicate.analysis.verdicts import tally, uncounted_note
+    from replicate.analysis.verdicts import tally, uncounted_note, variant_note
 
-    passed, checked = tally(c for _, _, c in claims)
-    print(f"{passed} of {checked} claims pass{uncounted_note(c for _, _, c in claims)}")
+    checks = [c for _, _, c in claims]
+    passed, checked = tally(checks)
+    print(f"{passed} of {checked} claims pass{variant_note(checks)}{uncounted_note(checks)}")
     for name, features, c in claims:
         if c.passed is False:
             print(f"  {name} s_{features}: {c.line()}")

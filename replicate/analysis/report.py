@@ -29,7 +29,7 @@ from replicate.analysis.load import Log, load_logs
 from replicate.analysis.metrics import formatted, table
 from replicate.analysis.plan import PlannedRun, planned_runs
 from replicate.analysis.scan import MAX_CHUNK_BYTES
-from replicate.analysis.verdicts import tally, uncounted_note
+from replicate.analysis.verdicts import tally, uncounted_note, variant_note
 from replicate.errors import UsageError
 from replicate.executor import Interrupts, worker_count
 from replicate.experiments import Experiment
@@ -49,6 +49,11 @@ img { max-width: 100%; }
 .missing { background: #fff3cd; border-left: 4px solid #c90; padding: 0.5em 1em; }
 """
 VERDICT = {True: ("pass", "PASS"), False: ("fail", "FAIL"), None: ("none", "not checked")}
+VARIANTS_TEXT = (
+    "exact_eMc, the controller believing the true camera mounting; realistic, the error "
+    "budget of a calibrated cell, experiments/budgets/calibrated.toml, on top of the "
+    "hand-eye error"
+)
 
 
 @dataclass
@@ -257,8 +262,8 @@ def _paired_html(s: Section) -> str:
     if not s.paired:
         return ""
     return (
-        "<p>The variant runs its claims compare with (set-variant: exact_eMc, the controller "
-        f"believing the true camera mounting):</p>\n{_rows_html(s.paired_rows)}"
+        "<p>The variant runs its claims compare with or are measured on (set-variant: "
+        f"{html.escape(VARIANTS_TEXT)}):</p>\n{_rows_html(s.paired_rows)}"
     )
 
 
@@ -281,7 +286,8 @@ def report_html(sections: Sequence[Section], missing: Sequence[PlannedRun] = ())
     """The whole report as one HTML document; ``missing``: the logs it lacks, named at
     its top as a partial report."""
     everything = all_claims(sections)
-    passed, checked = tally(c for _, _, c in everything)
+    checks = [c for _, _, c in everything]
+    passed, checked = tally(checks)
     all_rows = pd.concat([s.rows for s in sections], ignore_index=True)
     toc = " · ".join(f'<a href="#{html.escape(s.exp.name)}">{html.escape(s.exp.name)}</a>'
                      for s in sections)  # fmt: skip
@@ -293,7 +299,7 @@ def report_html(sections: Sequence[Section], missing: Sequence[PlannedRun] = ())
 <p>Tatsambon Fomena, Tahri, Chaumette, <i>Distance-Based and Orientation-Based Visual
 Servoing From Three Points</i>, IEEE T-RO 27(2), 2011; fomena-vs-replicator
 {html.escape(__version__)}. {len(all_rows)} runs; {passed} of {checked} checked claims
-pass{html.escape(uncounted_note(c for _, _, c in everything))}.</p>
+pass{html.escape(variant_note(checks) + uncounted_note(checks))}.</p>
 {_missing_html(missing)}
 <p>{toc}</p>
 <h2>All runs</h2>

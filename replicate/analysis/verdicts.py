@@ -1,5 +1,6 @@
 """The paper's claims on the terminal: under each run's summary (``replicate run``) and
-as the report's tally (``replicate report``: "N of M claims pass", the failing ones)."""
+as the report's tally (``replicate report``: "N of M claims pass", those measured on
+each variant's runs among them, the failing ones)."""
 
 from __future__ import annotations
 
@@ -40,6 +41,20 @@ def tally(claims: Iterable[Claim]) -> tuple[int, int]:
     """How many claims pass, of how many could be checked and are counted (``counted``)."""
     checked = [c for c in claims if c.tallied]
     return sum(bool(c.passed) for c in checked), len(checked)
+
+
+def variant_note(claims: Iterable[Claim]) -> str:
+    """The tally of the claims measured on each variant's run ("; on the realistic
+    variant: 9 of 11"), or nothing."""
+    on: dict[str, list[Claim]] = {}
+    for c in claims:
+        if c.variant is not None:
+            on.setdefault(c.variant, []).append(c)
+    parts = []
+    for variant, mine in on.items():
+        passed, checked = tally(mine)
+        parts.append(f"; on the {variant} variant: {passed} of {checked}")
+    return "".join(parts)
 
 
 def uncounted_note(claims: Iterable[Claim]) -> str:
