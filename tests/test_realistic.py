@@ -1,7 +1,7 @@
 """The variant ``realistic``: the shipped error budget (experiments/budgets/calibrated.toml)
 applied to a robot experiment, field by field against the file's numbers read here on their
 own; a bad budget refused in one line, exit 2; the report counting the claims measured on
-it (slow: B1's three robot runs)."""
+it (slow: B1's three robot runs); the cause of B1's translation there, by geometry alone."""
 
 from __future__ import annotations
 
@@ -12,13 +12,15 @@ import sys
 import tomllib
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from helpers import assert_usage_error, replicate
 
 from replicate import budget
-from replicate.budget import BUDGETS_DIR, load_budget
+from replicate.budget import BUDGETS_DIR, Budget, load_budget
 from replicate.config import ExperimentError
 from replicate.experiments import resolve
+from replicate.geometry import inverse, pose, transform_points
 from replicate.variants import VARIANTS
 
 SHIPPED = tomllib.loads((BUDGETS_DIR / "calibrated.toml").read_text())
@@ -133,3 +135,31 @@ def test_the_report_counts_the_claims_on_the_realistic_cell(tmp_path):
     assert line == f"{passed} of 5 claims pass; on the realistic variant: {mine} of 2"
     assert (tmp_path / "B1-sp-realistic.mcap").is_file()
     assert "in the realistic run" in out.read_text()
+
+
+def distances_along_b1(errors: dict) -> np.ndarray:
+    """The range of s_sp's three distances over B1's rotation (the geodesic from c to c*,
+    101 poses), the points projected by the true camera and lifted by the believed one of a
+    budget with ``errors`` alone: no rendering, no control."""
+    exp = resolve("B1")
+    true, believed = Budget(**errors).cameras(exp.camera, exp.camera)
+    believed = believed or true
+    d = []
+    for s in np.linspace(0.0, 1.0, 101):
+        cMo = inverse(pose(np.zeros(3), s * exp.cdMc.theta_u)) @ exp.cdMo.M
+        p = believed.lift(true.project(transform_points(cMo, exp.points)))
+        d.append(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1))
+    return np.ptp(np.array(d), axis=0)
+
+
+def test_through_a_wrong_camera_model_the_distances_vary_under_rotation():
+    """The cause the paired runs found for B1's translation on the realistic cell (its
+    note): lifted through the true model the distances are rotation invariant; through
+    each camera error of the budget they vary, most for k1, least for the focal error,
+    the order of the paired runs' translational velocities."""
+    camera = SHIPPED["camera"]
+    assert distances_along_b1({}).max() < 1e-12
+    focal = distances_along_b1({"focal_error": camera["focal_error"]}).max()
+    centre = distances_along_b1({k: camera[k] for k in camera if k.startswith("principal")})
+    k1 = distances_along_b1({"k1": camera["k1"]}).max()
+    assert 1e-12 < focal < centre.max() < k1
