@@ -405,7 +405,7 @@ def key_rows(cls: type, prefix: str = "") -> dict[str, tuple[str, str, str]]:
         path = prefix + (f"{key.table}." if key.table else "") + (key.name or f.name)
         if key.section is not None:
             rows |= key_rows(key.section, f"{path}.")
-        else:
+        if key.section is None or key.kind != "table":  # a value or a table (``custom``)
             rows[path] = (key.kind, str(key.bounds), shown(default_of(f)))
     return rows
 

@@ -348,23 +348,33 @@ def points(
     }
 
 
-def robot_description(urdf: Path) -> tuple[str, str] | None:
+def robot_description(urdf: Path) -> tuple[str, str]:
     """The URDF as Foxglove's URDF layer draws it from a topic, and its root link: the
-    visuals and joints only (no inertia, no collision shapes), or None for a URDF with
-    meshes, whose relative paths a topic cannot resolve."""
+    visuals and joints only (no inertia, no collision shapes), each mesh as the file:// URI
+    of the file pybullet loads (``mesh_uri``), which a topic cannot resolve relative to the
+    URDF."""
     root = ET.parse(urdf).getroot()
-    if root.find(".//visual/geometry/mesh") is not None:
-        return None
     for link in root.iter("link"):
         for element in [*link.findall("inertial"), *link.findall("collision")]:
             link.remove(element)
+    for mesh in root.iterfind(".//visual/geometry/mesh"):
+        mesh.set("filename", mesh_uri(urdf.parent, mesh.get("filename", "")))
     for element in root.iter():
         element.tail = None
         if element.text is not None and not element.text.strip():
             element.text = None
-    children = {j.find("child").get("link") for j in root.iter("joint")}
+    children = {j.find("child").get("link") for j in root.findall("joint")}
     base = next(link.get("name") for link in root.iter("link") if link.get("name") not in children)
     return ET.tostring(root, encoding="unicode"), base
+
+
+def mesh_uri(folder: Path, filename: str) -> str:
+    """A URDF's mesh ``filename`` as a file:// URI where the file is found as pybullet finds
+    it (a path relative to the URDF's ``folder``, package://NAME/... within that folder);
+    else as written."""
+    name = filename.removeprefix("file://").removeprefix("package://")
+    path = folder / name
+    return path.resolve().as_uri() if path.is_file() else filename
 
 
 class Thinned:

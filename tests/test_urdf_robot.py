@@ -19,7 +19,8 @@ from replicate.config import ExperimentError, Table
 from replicate.geometry import Array, inverse, pose_error, theta_u
 from replicate.robots.base import Robot, eJe
 from replicate.robots.panda import PANDA
-from replicate.robots.urdf import SIGMA_DAMPED, UrdfRobot, UrdfRobotSpec, read_spec
+from replicate.robots.spec import UrdfRobotSpec, read_spec
+from replicate.robots.urdf import SIGMA_DAMPED, UrdfRobot
 from replicate.robots.viper850 import VIPER850
 
 VIPER_SPEC = UrdfRobotSpec("viper850.urdf", "base_link", "ee")

@@ -33,7 +33,7 @@ from replicate.platforms.actuation import actuation_for
 from replicate.platforms.base import Observation, logs_image
 from replicate.platforms.kinds import Built
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
-from replicate.robots import ROBOTS
+from replicate.robots import robot_model
 from replicate.robots.base import twist_transform
 from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement, Sensor
 from replicate.vision import DotTracker
@@ -76,7 +76,7 @@ class Arm:
         self.fMcd = self.fMo @ inverse(exp.cdMo.M)
         self.eMc = config.true_eMc.M
         self.eVc_hat = twist_transform(config.believed_eMc.M)
-        self.model = ROBOTS[config.robot]
+        self.model = robot_model(config.robot)
         self.joint_names = self.model.joint_names
         self.image_every = config.image_every
         q_seed = self.model.q_seed if config.q_seed is None else config.q_seed
@@ -169,8 +169,7 @@ class Arm:
             ("base", "target"): self.fMo,
             ("base", "desired_camera"): self.fMcd,
         }
-        if self.description is not None:
-            transforms["base", self.description[1]] = np.eye(4)
+        transforms["base", self.description[1]] = np.eye(4)
         joints = {
             "t": t,
             "k": self.k,
@@ -195,7 +194,7 @@ class Arm:
                 foxglove.poses_in_frame(t, "base", self.camera_path.items()),
             ),
         }
-        if self.k == 0 and self.description is not None:
+        if self.k == 0:
             telemetry["/robot_description"] = (foxglove.STRING, {"data": self.description[0]})
         if self.k == 0 and self.image_every and self.desired_image is not None:
             telemetry["/desired_image"] = (

@@ -16,6 +16,7 @@ import numpy as np
 from replicate import shipped
 from replicate.config import (
     ExperimentError,
+    Lazy,
     Pose,
     Table,
     choice,
@@ -31,7 +32,8 @@ from replicate.config import (
 from replicate.files import read_toml
 from replicate.geometry import Array, compose, theta_u
 from replicate.renderers import RENDERERS
-from replicate.robots import ROBOTS
+from replicate.robots import ROBOTS, UrdfRobotSpec, robot_model
+from replicate.robots.spec import read_spec, urdf_path
 
 if TYPE_CHECKING:
     from replicate.experiment import Experiment
@@ -50,10 +52,17 @@ MAX_JOINT_ACCELERATION = 1e4  # rad/s^2; Franka documents 7.5-20 for the Panda's
 MAX_VELOCITY_TIME_CONSTANT_S = 10.0  # ten times the servo's own 1 s
 
 
+def _robot(t: Table, key: str, default: str) -> str | UrdfRobotSpec:
+    """A registered robot's name, or a table naming a URDF (``[arm.robot]``, its path as
+    given: ``load_cell`` resolves it against the cell file's folder)."""
+    if isinstance(t.data.get(key), dict):
+        return read_spec(t.table(key))
+    return t.choice(key, tuple(ROBOTS.names()), default)
+
+
 def _q_seed(t: Table, key: str, default: Any) -> Array | None:
-    """The IK seed: as many angles as the robot (read before it) has joints."""
-    n_joints = len(ROBOTS[t.data.get("robot", DEFAULT_ROBOT)].joint_names)
-    return t.vector(key, n_joints, default, high=4 * np.pi)
+    """The IK seed, as many angles as the robot has joints (``load_cell`` counts them)."""
+    return t.vector(key, None, default, high=4 * np.pi)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,7 +70,11 @@ class Cell:
     """A robot cell, what a robot experiment's task leaves to the robot it runs on: the
     [arm] and [hand_eye] tables of a cell file (experiments/cells/<name>.toml)."""
 
-    robot: str = choice(ROBOTS.names, DEFAULT_ROBOT, table="arm")  # in replicate.robots
+    robot: str | UrdfRobotSpec = custom(  # a robot of replicate.robots, or its URDF
+        "string or table", Lazy(lambda: f"{', '.join(ROBOTS.names())}, or an [arm.robot] "
+        "table naming a URDF (arm.robot.*)"), _robot, DEFAULT_ROBOT, table="arm",
+        section=UrdfRobotSpec,
+    )  # fmt: skip
     fMo: Pose = section(Pose, table="arm")  # the target in the robot base frame f
     mode: str = choice(ARM_MODES, table="arm")  # dynamic: motors, physics; kinematic: exact
     physics_dt: float = positive(1.0, table="arm")  # the control period: whole physics steps
@@ -196,12 +209,30 @@ def load_cell(name: str, ranges: dict[str, tuple[str, str, str]] | None = None) 
     noted: dict[str, tuple[str, str, str]] = {}
     try:
         t = Table(data, "", noted)
-        cell = read_fields(Cell, t)
+        cell = _with_robot(read_fields(Cell, t), path.parent)
         t.done()
     except ExperimentError as exc:
         raise ExperimentError(f"cell file {path}: {exc}") from None
     if ranges is not None:
         ranges |= {CELL_KEYS + key: row for key, row in noted.items()}
+    return cell
+
+
+def _with_robot(cell: Cell, folder: Path) -> Cell:
+    """The cell with its URDF found (a relative path against the cell file's ``folder``
+    first), the robot read from it, and its IK seed checked against the robot's joints."""
+    robot = cell.robot
+    if isinstance(robot, UrdfRobotSpec):
+        found = urdf_path(robot.urdf, folder)
+        if found == (folder / robot.urdf).resolve():
+            robot = replace(robot, urdf=str(found))
+        cell = replace(cell, robot=robot)
+    n_joints = len(robot_model(robot).joint_names)
+    if cell.q_seed is not None and len(cell.q_seed) != n_joints:
+        raise ExperimentError(
+            f"arm.q_seed: expected {n_joints} numbers, one per joint of the robot, got "
+            f"{len(cell.q_seed)}"
+        )
     return cell
 
 

@@ -3,7 +3,7 @@
 ModernGL on EGL: Mesa's llvmpipe on a CPU, a GPU's EGL driver where there is one, the same
 code. The scene stays pybullet's: every frame the renderer draws the visual shapes of every
 body of the client (``replicate.rendering.scene``: boxes, spheres, cylinders, capsules and
-OBJ meshes, with their rgba colours) at the poses pybullet reports.
+OBJ and STL meshes, with their rgba colours) at the poses pybullet reports.
 
 Pixel convention: OpenCV's (the centre of the top-left pixel is (0, 0)). The projection
 matrix is ``projection_matrix`` of ``replicate.rendering.perspective`` with no offset

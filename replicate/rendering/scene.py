@@ -3,8 +3,8 @@ draws, and what every renderer bounds to draw only the part of an image that see
 
 Each shape is one entry of ``p.getVisualShapeData`` of a body: its geometry (box of full
 extents ``dimensions``, sphere of radius ``dimensions[0]``, cylinder or capsule of length
-``dimensions[0]`` along its z and radius ``dimensions[1]``, or an OBJ mesh scaled by
-``dimensions``), its rgba colour and its visual frame v in its link's frame l, ``lMv``.
+``dimensions[0]`` along its z and radius ``dimensions[1]``, or a mesh, OBJ or binary STL,
+scaled by ``dimensions``), its rgba colour and its visual frame v in its link's frame l, ``lMv``.
 Each frame the link frames come from pybullet: ``fMl`` of a link is its URDF frame
 (``getLinkState``, entries 4 and 5); that of a base is its inertial frame
 (``getBasePositionAndOrientation``) times the inverse of the inertial frame in the link
@@ -151,7 +151,7 @@ def triangles(geometry: Geometry) -> tuple[Array, Array]:
     elif kind == p.GEOM_CAPSULE:
         positions, normals = _capsule(dims[1], dims[0])
     elif kind == p.GEOM_MESH:
-        positions = obj_triangles(mesh_file) * np.asarray(dims[:3])
+        positions = mesh_triangles(mesh_file) * np.asarray(dims[:3])
         normals = _flat_normals(positions)
     else:
         raise ValueError(
@@ -225,11 +225,35 @@ def _cylinder(radius: float, length: float) -> tuple[Array, Array]:
     return np.concatenate([side[0], caps_p]), np.concatenate([side[1], _flat_normals(caps_p)])
 
 
+STL_HEADER = 84  # bytes: an 80-byte header, then the triangle count (uint32)
+STL_TRIANGLE = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
+
+
 @cache
+def mesh_triangles(path: str) -> Array:
+    """The triangles (3n, 3) of a mesh file: a Wavefront OBJ or a binary STL (as the
+    xArm's URDF has); ValueError for another kind."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".obj":
+        return obj_triangles(path)
+    if suffix == ".stl":
+        return stl_triangles(path)
+    raise ValueError(f"mesh {path}: only OBJ and binary STL meshes are drawn")
+
+
+def stl_triangles(path: str) -> Array:
+    """The triangles (3n, 3) of a binary STL file (its normals recomputed from the
+    vertices' order, as for an OBJ's faces)."""
+    data = Path(path).read_bytes()
+    count = int(np.frombuffer(data, "<u4", 1, STL_HEADER - 4)[0]) if len(data) >= STL_HEADER else -1
+    if count < 0 or len(data) != STL_HEADER + count * STL_TRIANGLE.itemsize:
+        raise ValueError(f"mesh {path}: not a binary STL file (an ASCII one is not drawn)")
+    triangles_ = np.frombuffer(data, STL_TRIANGLE, count, STL_HEADER)["vertices"]
+    return triangles_.reshape(-1, 3).astype(float)
+
+
 def obj_triangles(path: str) -> Array:
     """The triangles (3n, 3) of a Wavefront OBJ file's faces (polygons split as fans)."""
-    if Path(path).suffix.lower() != ".obj":
-        raise ValueError(f"mesh {path}: only OBJ meshes are drawn")
     vertices: list[list[float]] = []
     faces: list[list[int]] = []
     for line in Path(path).read_text().splitlines():

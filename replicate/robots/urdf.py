@@ -1,6 +1,6 @@
 """A robot from its URDF alone: the chain of joints between a base link f and a tool link e.
 
-``UrdfRobotSpec`` names the file (a path, one of the package's shipped URDFs, or one in
+``UrdfRobotSpec`` (replicate.robots.spec) names the file (a path, a shipped URDF, or one in
 pybullet's data package), the two links and, optionally, the actuated joints (default:
 every non-fixed joint of the chain); ``UrdfRobot.load(spec)`` reads the chain and is a
 ``replicate.robots.base.Robot``. Revolute, continuous and prismatic joints are allowed;
@@ -44,26 +44,16 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
-import pybullet_data
 from numpy.typing import ArrayLike
 
 from replicate.bullet import connect, p, silenced
-from replicate.config import (
-    LIMIT,
-    ExperimentError,
-    Table,
-    custom,
-    number,
-    read_fields,
-    text,
-    vector,
-)
+from replicate.config import LIMIT, ExperimentError
 from replicate.geometry import Array, skew
 from replicate.robots.base import damped_inverse_kinematics, yoshikawa
-from replicate.shipped import URDF_DIR
+from replicate.robots.spec import UrdfRobotSpec, urdf_path
 
 # The velocity resolution (redundant_joint_velocities), the Panda's numbers (their reasons:
 # replicate.robots.panda.joint_velocities). Damping: the smallest singular value of eJe
@@ -78,7 +68,6 @@ NULL_SPACE_GAIN = 6.0
 IK_ITERATIONS = 300  # the Panda's
 CONTINUOUS_LIMIT = 2 * np.pi  # rad, either way: a continuous joint's range
 MOVABLE = ("revolute", "continuous", "prismatic")
-MAX_NAMES = 100  # joints listed in a spec
 
 
 def joint_limit_gradient(q: ArrayLike, joint_limits: Array) -> Array:
@@ -128,45 +117,6 @@ def redundant_joint_velocities(
     for null in Vt[rank:]:
         dq = dq - null * (null @ push)
     return dq
-
-
-def _names(t: Table, key: str, default: Any) -> tuple[str, ...] | None:
-    value = t.get(key, list, default)
-    if value is None:
-        return None
-    if not 0 < len(value) <= MAX_NAMES or not all(
-        isinstance(x, str) and 0 < len(x) <= 200 for x in value
-    ):
-        raise ExperimentError(
-            f"{t.where}.{key}: expected a list of 1 to {MAX_NAMES} joint names (strings)"
-        )
-    return tuple(value)
-
-
-@dataclass(frozen=True)
-class UrdfRobotSpec:
-    """A robot from a URDF: the keys of an ``[arm.robot]`` table (``read_fields``)."""
-
-    urdf: str = text(max_length=1000)  # a path, a shipped URDF or one in pybullet_data
-    base_link: str = text()  # frame f
-    tool_link: str = text()  # frame e
-    joints: tuple[str, ...] | None = custom(
-        "list of strings", "joints of the chain, in order", _names, None
-    )  # None: every non-fixed joint between base_link and tool_link
-    q_seed: Array | None = vector(None, high=100.0, default=None)  # None: mid-range
-    manipulability_min: float = number(0.0, 10.0, 1e-3)  # IK refuses below (m^3 for n = 6)
-
-
-def urdf_path(name: str) -> Path:
-    """The file ``name`` names: a path, else one of the package's shipped URDFs, else one in
-    pybullet's data package."""
-    for path in (Path(name), URDF_DIR / name, Path(pybullet_data.getDataPath()) / name):
-        if path.is_file():
-            return path.resolve()
-    raise ExperimentError(
-        f"urdf '{name}': no such file, as a path, among the shipped URDFs or in pybullet's "
-        "data package (pybullet_data.getDataPath()); give an existing file"
-    )
 
 
 def _floats(element: ET.Element | None, attribute: str, default: str, where: str) -> Array:
@@ -490,10 +440,3 @@ class UrdfRobot:
     def manipulability(self, q: ArrayLike) -> float:
         """Yoshikawa's ``sqrt(det(fJe fJe^T))``: 0 for n < 6."""
         return yoshikawa(self.fJe(q))
-
-
-def read_spec(t: Table) -> UrdfRobotSpec:
-    """The spec of an ``[arm.robot]`` table, every key checked (unknown ones refused)."""
-    spec = read_fields(UrdfRobotSpec, t)
-    t.done()
-    return spec
