@@ -208,6 +208,10 @@ BAD_CELLS = {
     "unknown key": (('base_link = "base"', 'base_link = "base"\nbase = 1'), "unknown key 'base'"),
     "link": (('tool_link = "tool"', 'tool_link = "hand"'), "no link 'hand'"),
     "joint": (('tool_link = "tool"', 'tool_link = "tool"\njoints = ["j9"]'), "'j9'"),
+    "base below the root": (
+        ('base_link = "base"', 'base_link = "l1"'),
+        "base_link 'l1' must be the root link or fixed to it at the identity",
+    ),
     "robot name": (
         (
             '[arm.robot]\nurdf = "arm.urdf"  # beside this file\nbase_link = "base"\n'

@@ -255,6 +255,23 @@ def chain(
     return found[::-1]
 
 
+def check_root(spec: UrdfRobotSpec, joints: dict[str, Joint], path: Path) -> None:
+    """base_link is the URDF's root link, or fixed to it at the identity: pybullet puts the
+    root at the world origin, which the arm platform takes for f."""
+    link = spec.base_link
+    for _ in range(len(joints) + 1):
+        if link not in joints:
+            return
+        j = joints[link]
+        if j.kind != "fixed" or not np.array_equal(j.origin, np.eye(4)):
+            raise ExperimentError(
+                f"urdf {path.name}: base_link '{spec.base_link}' must be the root link or "
+                f"fixed to it at the identity (joint '{j.name}' is {j.kind}, not at the "
+                "identity); name a link fixed at the root as base_link"
+            )
+        link = j.parent
+
+
 def actuated(spec: UrdfRobotSpec, joints: list[Joint], path: Path) -> list[Joint]:
     """The chain's joints of q: spec.joints in order, else every non-fixed one."""
     for j in joints:
@@ -361,6 +378,7 @@ class UrdfRobot:
         name, links, joints = read_urdf(path)
         on_chain = chain(spec, links, joints, path)
         q_joints = actuated(spec, on_chain, path)
+        check_root(spec, joints, path)
         names = [j.name for j in q_joints]
         M, fixed = [], np.eye(4)
         for j in on_chain:
