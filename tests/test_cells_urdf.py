@@ -202,7 +202,7 @@ def test_a_users_own_urdf_arm_servos_from_its_cell_file(tmp_path, monkeypatch):
 BAD_CELLS = {
     "q_seed": (
         ("q_seed = [0.0, 0.59, 1.66, 0.0, 0.89, 2.36]", "q_seed = [0.0, 0.5]"),
-        "arm.q_seed: expected 6 numbers, one per joint of the robot, got 2",
+        "arm.q_seed: expected a list of 6 numbers, one per joint of the robot, got 2",
     ),
     "missing URDF": (('urdf = "arm.urdf"', 'urdf = "nowhere.urdf"'), "urdf 'nowhere.urdf'"),
     "unknown key": (('base_link = "base"', 'base_link = "base"\nbase = 1'), "unknown key 'base'"),

@@ -15,6 +15,7 @@ names; docs/log-format.md lists the fields they come from):
 - ``/camera_calibration``: t, width, height, fx fy cx cy (px), distortion_model;
 - ``/image`` and ``/desired_image``: t, frame_id, format, bytes (the size of the encoded
   image; pixels not decoded: ``replicate.analysis.plots.camera_images`` reads them);
+- ``/robot_description``: t, data (the URDF, at most ``MAX_URDF`` characters);
 - any other channel, and any field a later version adds to these: its JSON flattened,
   nested keys joined by ``_``, list items numbered (at most ``MAX_COLUMNS`` columns).
 
@@ -57,7 +58,11 @@ FIRST_CAPACITY = 32768
 memory of its own, so that the arrays a column outgrows go back to the system, never
 resident; the rows not written are never resident either."""
 MAX_TEXT = 4096
-"""The longest string a message field may hold (characters); an image's data excepted."""
+"""The longest string a message field may hold (characters); an image's data and the
+robot description excepted."""
+MAX_URDF = 2**20
+"""The longest /robot_description (characters): a URDF's visuals and joints (the xArm6's
+are 7,083)."""
 _NUMBER = {float, int}
 _FLOAT = {float}
 _NUMBER_OR_NULL = {float, int, type(None)}
@@ -280,6 +285,10 @@ def _image(m: Row, _: RunDescription) -> Row:
     }
 
 
+def _robot_description(m: Row, _: RunDescription) -> Row:
+    return {"data": text(take(m, "data"), "data", longest=MAX_URDF)}
+
+
 def flatten(value: Any, prefix: str = "") -> Row:
     """Any JSON value as flat columns: dict keys and list indices joined by ``_``."""
     if isinstance(value, dict):
@@ -305,6 +314,7 @@ FLATTENERS: dict[str, Callable[[Row, RunDescription], Row]] = {
     "/camera_calibration": _camera_calibration,
     "/image": _image,
     "/desired_image": _image,
+    "/robot_description": _robot_description,
 }
 
 

@@ -230,7 +230,7 @@ def _with_robot(cell: Cell, folder: Path) -> Cell:
     n_joints = len(robot_model(robot).joint_names)
     if cell.q_seed is not None and len(cell.q_seed) != n_joints:
         raise ExperimentError(
-            f"arm.q_seed: expected {n_joints} numbers, one per joint of the robot, got "
+            f"arm.q_seed: expected a list of {n_joints} numbers, one per joint of the robot, got "
             f"{len(cell.q_seed)}"
         )
     return cell
