@@ -25,7 +25,7 @@ from replicate.robots import UrdfRobotSpec, robot_model
 from replicate.runner import run
 from replicate.servo import RunSummary
 
-URDF_CELLS = {"iiwa": "kuka_iiwa/model.urdf", "xarm6": "xarm/xarm6_robot.urdf"}
+URDF_CELLS = {"iiwa": "kuka_iiwa/model.urdf", "xarm6": "xarm/xarm6_robot_white.urdf"}
 CI_RUNS = {"iiwa": "B1", "xarm6": "B2"}  # one experiment per cell in CI; the rest: slow
 RUNS = [
     pytest.param(cell, f"B{n}", marks=() if CI_RUNS[cell] == f"B{n}" else pytest.mark.slow)
