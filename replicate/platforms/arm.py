@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from replicate import foxglove
-from replicate.bullet import connect, p
+from replicate.bullet import connect, p, silenced
 from replicate.config import ExperimentError
 from replicate.delay import Delay
 from replicate.geometry import Array, inverse, transform_points
@@ -82,9 +82,10 @@ class Arm:
         q_seed = self.model.q_seed if config.q_seed is None else config.q_seed
         self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, q_seed)
         self.client = connect(config.physics_dt, gravity=True)
-        self.robot = p.loadURDF(
-            str(self.model.urdf_path), useFixedBase=True, physicsClientId=self.client
-        )
+        with silenced():  # a URDF's warnings (a link without inertia) on stdout
+            self.robot = p.loadURDF(
+                str(self.model.urdf_path), useFixedBase=True, physicsClientId=self.client
+            )
         load_target(self.client, self.fMo)
         self.joint_ids = list(self.model.joint_indices)
         self.efforts = [
