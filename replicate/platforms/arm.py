@@ -1,18 +1,22 @@
-"""The eye-in-hand camera on a simulated arm (a ``replicate.robots`` robot: the Viper 850, the
-Panda).
+"""The camera on a simulated arm (a ``replicate.robots`` robot: the Viper 850, the Panda),
+on its tool (eye-in-hand) or fixed in the world, looking at the target the tool carries
+(eye-to-hand): the cell's mount, replicate.platforms.mounts.
 
-A camera velocity v_c is turned into joint velocities through the hand-eye transform the
-controller *believes*, ``eMc_hat``, and the arm's Jacobian (as ViSP's vpRobotViper850 does
-for a velocity in the camera frame; ``eJe(q)^-1 v_e`` for a 6-joint robot, a damped
-pseudo-inverse with a null-space term for a redundant one):
+A camera velocity v_c is turned into joint velocities through the camera placement the
+controller *believes* (the hand-eye transform ``eMc_hat``, or the fixed camera's
+``fMc_hat``) and the arm's Jacobian (as ViSP's vpRobotViper850 does for a velocity in the
+camera frame; ``eJe(q)^-1 v_e`` for a 6-joint robot, a damped pseudo-inverse with a
+null-space term for a redundant one):
 
-    v_e = eVc_hat v_c,    dq/dt = robot.joint_velocities(q, v_e)
+    v_e = eVc_hat v_c (on the tool; -eVc_hat v_c in the world),
+    dq/dt = robot.joint_velocities(q, v_e)
 
 then either driven by pybullet's velocity motors, within the URDF's effort limits, with
 physics stepping under gravity and the exact MLCP solver (``dynamic``; replicate.bullet says
 why that solver) or
 integrated exactly, ``q <- q + dq/dt dt`` (``kinematic``). The camera that sees the scene
-sits at the *true* mounting, ``fMc = fMe(q) eMc``, with fMe read from pybullet's link state.
+sits at the *true* mounting, ``fMc = fMe(q) eMc`` (or fixed at fMc, the target at
+``fMe(q) eMo``), with fMe read from pybullet's link state.
 """
 
 from __future__ import annotations
@@ -32,9 +36,9 @@ from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.actuation import actuation_for
 from replicate.platforms.base import Observation, logs_image
 from replicate.platforms.kinds import Built
+from replicate.platforms.mounts import HandMount, Mount, WorldMount
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
 from replicate.robots import ROBOTS
-from replicate.robots.base import twist_transform
 from replicate.sensing import ExactSensor, ImageSensor, LostFeature, Measurement, Sensor
 from replicate.vision import DotTracker
 
@@ -62,36 +66,48 @@ JOINTS_APPLIED_SCHEMA = {
 """/joints of an arm whose controller limits, ramps or lags (replicate.platforms.actuation)."""
 
 
+def mount_of(config: ArmConfig, cdMo: Array) -> Mount:
+    """The cell's mount: the camera on the tool, or fixed in the world."""
+    if config.mount == "world":
+        assert config.eMo is not None  # Cell.check
+        return WorldMount(config.true_eMc.M, config.believed_eMc.M, config.eMo.M, cdMo)
+    assert config.fMo is not None  # Cell.check
+    return HandMount(config.true_eMc.M, config.believed_eMc.M, config.fMo.M, cdMo)
+
+
 class Arm:
-    """The arm in a pybullet DIRECT session, with the target fixed at ``fMo``; the world
-    frame is the robot base frame f. The initial configuration is the inverse kinematics of
-    the initial camera pose; a pose the arm cannot reach is an ExperimentError."""
+    """The arm in a pybullet DIRECT session, with the target fixed at ``fMo`` or carried by
+    the tool; the world frame is the robot base frame f. The initial configuration is the
+    inverse kinematics of the initial camera pose (of the target's, seen from a fixed
+    camera, and that of the desired one too); a pose the arm cannot reach is an
+    ExperimentError."""
 
     def __init__(self, exp: Experiment, renderer: Renderer) -> None:
         config: ArmConfig = exp.platform_config
         self.substeps = round(exp.control.dt / config.physics_dt)  # whole: ArmKind.check
         self.config, self.renderer, self.dt = config, renderer, exp.control.dt
         self.oP = exp.points
-        self.fMo = config.fMo.M
-        self.fMcd = self.fMo @ inverse(exp.cdMo.M)
-        self.eMc = config.true_eMc.M
-        self.eVc_hat = twist_transform(config.believed_eMc.M)
+        self.mount = mount_of(config, exp.cdMo.M)
         self.model = ROBOTS[config.robot]
         self.joint_names = self.model.joint_names
         self.image_every = config.image_every
         q_seed = self.model.q_seed if config.q_seed is None else config.q_seed
-        self.q0 = self._initial_configuration(self.fMcd @ exp.cdMc.M, q_seed)
+        self.q0 = self._initial_configuration(exp.cdMc.M, q_seed, "initial")
+        self.qd = (
+            self._initial_configuration(np.eye(4), self.q0, "desired")
+            if self.mount.carries_target
+            else None
+        )  # the desired view is shown by the arm where it carries the target
         self.client = connect(config.physics_dt, gravity=True)
         self.robot = p.loadURDF(
             str(self.model.urdf_path), useFixedBase=True, physicsClientId=self.client
         )
-        load_target(self.client, self.fMo)
+        self.target = load_target(self.client, self.mount.fMo(self.model.fMe(self.q0)))
         self.joint_ids = list(self.model.joint_indices)
         self.efforts = [
             p.getJointInfo(self.robot, j, physicsClientId=self.client)[10] for j in self.joint_ids
         ]
-        for j, q_j in zip(self.joint_ids, self.q0, strict=True):
-            p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
+        self._set_joints(self.q0)
         self.dq_commanded = np.zeros(len(self.joint_ids))
         self.delayed = Delay(config.command_delay_steps, self.dq_commanded)
         self.actuation = actuation_for(config, self.model.velocity_limits, self.dt)
@@ -101,13 +117,18 @@ class Arm:
         self.camera_path = foxglove.Thinned(CAMERA_PATH_POSES)
         self.desired_image: NDArray[np.uint8] | None = None  # observe_desired(): at step 0
 
-    def _initial_configuration(self, fMc: Array, q_seed: Array) -> Array:
+    def _initial_configuration(self, cdMc: Array, q_seed: Array, what: str) -> Array:
+        """The IK of the flange pose that puts the camera at c*Mc (``what``: which pose)."""
         try:
-            return self.model.inverse_kinematics(fMc @ inverse(self.eMc), q_seed)
+            return self.model.inverse_kinematics(self.mount.fMe_showing(cdMc), q_seed)
         except ValueError as exc:
             raise ExperimentError(
-                f"initial pose unreachable by the arm: {str(exc).split(': ', 1)[-1]}"
+                f"{what} pose unreachable by the arm: {str(exc).split(': ', 1)[-1]}"
             ) from None
+
+    def _set_joints(self, q: Array) -> None:
+        for j, q_j in zip(self.joint_ids, q, strict=True):
+            p.resetJointState(self.robot, j, q_j, 0.0, physicsClientId=self.client)
 
     def joints(self) -> tuple[Array, Array]:
         """Measured joint angles (rad) and velocities (rad/s)."""
@@ -127,12 +148,29 @@ class Arm:
         M[:3, 3] = state[4]
         return M
 
+    def _at(self, fMe: Array, telemetry: dict[str, Any], dots_only: bool = False) -> Observation:
+        """What the camera sees with the flange at fMe."""
+        fMc, fMo, fMcd = self.mount.fMc(fMe), self.mount.fMo(fMe), self.mount.fMcd(fMe)
+        return self._observation(fMc, fMo, fMcd, telemetry, dots_only)
+
     def _observation(
-        self, fMc: Array, telemetry: dict[str, Any], dots_only: bool = False
+        self,
+        fMc: Array,
+        fMo: Array,
+        fMcd: Array,
+        telemetry: dict[str, Any],
+        dots_only: bool = False,
     ) -> Observation:
+        """What the camera at fMc sees of the target at fMo (moved there where the tool
+        carries it), with the desired camera at fMcd."""
+        if self.mount.carries_target:
+            quaternion = Rotation.from_matrix(fMo[:3, :3]).as_quat().tolist()
+            p.resetBasePositionAndOrientation(
+                self.target, fMo[:3, 3].tolist(), quaternion, physicsClientId=self.client
+            )
         return Observation(
-            cdMc=inverse(self.fMcd) @ fMc,
-            cP=transform_points(inverse(fMc) @ self.fMo, self.oP),
+            cdMc=inverse(fMcd) @ fMc,
+            cP=transform_points(inverse(fMc) @ fMo, self.oP),
             image=self.renderer.render(self.client, fMc, dots_only=dots_only),
             telemetry=telemetry,
         )
@@ -148,10 +186,9 @@ class Arm:
     def _observe(self) -> Observation:
         q, dq = self.joints()
         fMe = self.fMe()
-        fMc = fMe @ self.eMc
         telemetry = self._telemetry(self.k * self.dt, q, dq, fMe)
         # an image that is not logged is drawn only where the dot detector reads it
-        obs = self._observation(fMc, telemetry, not logs_image(self.image_every, self.k))
+        obs = self._at(fMe, telemetry, not logs_image(self.image_every, self.k))
         obs.stop = self._joint_limit(q)
         return obs
 
@@ -160,15 +197,8 @@ class Arm:
         reads), /tf (with the URDF's root link on base, where the layer hangs the model),
         /camera_path (the true camera's poses so far) and, at step 0, /robot_description
         and /desired_image (the image from the desired pose, where images are logged)."""
-        fMc = fMe @ self.eMc
-        self.camera_path.add(self.k, fMc)
-        transforms = {
-            ("world", "base"): np.eye(4),
-            ("base", "e"): fMe,
-            ("e", "camera"): self.eMc,
-            ("base", "target"): self.fMo,
-            ("base", "desired_camera"): self.fMcd,
-        }
+        self.camera_path.add(self.k, self.mount.fMc(fMe))
+        transforms = {("world", "base"): np.eye(4), ("base", "e"): fMe, **self.mount.frames(fMe)}
         if self.description is not None:
             transforms["base", self.description[1]] = np.eye(4)
         joints = {
@@ -218,16 +248,25 @@ class Arm:
         return "joint_limit", f"joint {joints} < {self.config.joint_margin_deg:g} deg"
 
     def observe_desired(self) -> Observation:
-        """The view from the desired pose (teach by showing), rendered without moving the arm;
-        its image is logged once, on /desired_image at step 0."""
-        obs = self._observation(self.fMcd, {})
+        """The view from the desired pose (teach by showing), rendered without moving the arm
+        (the camera put at fMcd), or, where the tool carries the target, with the arm shown
+        at the desired configuration and put back; its image is logged once, on
+        /desired_image at step 0."""
+        if self.qd is None:
+            fMcd, fMo = self.mount.fMcd(self.fMe()), self.mount.fMo(self.fMe())
+            obs = self._observation(fMcd, fMo, fMcd, {})
+        else:
+            self._set_joints(self.qd)
+            obs = self._at(self.fMe(), {})
+            self._set_joints(self.q0)
         self.desired_image = obs.image
         return obs
 
     def joint_velocities(self, v_c: Array) -> Array:
-        """dq/dt for the end-effector twist eVc_hat v_c (the robot resolves it)."""
+        """dq/dt for the tool twist of v_c through the believed placement, the flange where
+        the robot's kinematics put it (the robot resolves it)."""
         q, _ = self.joints()
-        return self.model.joint_velocities(q, self.eVc_hat @ v_c)
+        return self.model.joint_velocities(q, self.mount.tool_twist(self.model.fMe(q), v_c))
 
     def apply(self, v_c: Array) -> None:
         """Drive the joints for one control period with the joint velocities of v_c, or, with

@@ -3,7 +3,14 @@
 experiments/cells/<name>.toml, the robot, where the target lies, how the camera is mounted,
 the IK seed and the physics) and a robot experiment's own keys (the cell it runs on, the
 hand-eye calibration error of [hand_eye], the image processing of [vision]), composed into
-an ``ArmConfig``; and its variant with the exact hand-eye calibration."""
+an ``ArmConfig``; and its variant with the exact hand-eye calibration.
+
+A cell mounts its camera on the tool (``[hand_eye] mount = "hand"``: [hand_eye.true] is
+eMc, the target lies at [arm.fMo]) or fixes it in the world (``"world"``: [hand_eye.true]
+is the camera's placement fMc in the robot base frame, the tool carries the target at
+[arm.eMo]); replicate.platforms.mounts moves each. The true_eMc and believed_eMc fields hold
+the camera in its mount's frame m (e or f), mMc, so that the hand-eye error cMc_hat and
+everything read from it (the claims, the studies) mean the same on both mounts."""
 
 from __future__ import annotations
 
@@ -30,6 +37,7 @@ from replicate.config import (
 )  # fmt: skip
 from replicate.files import read_toml
 from replicate.geometry import Array, compose, theta_u
+from replicate.platforms.mounts import MOUNTS
 from replicate.renderers import RENDERERS
 from replicate.robots import ROBOTS
 
@@ -62,7 +70,8 @@ class Cell:
     [arm] and [hand_eye] tables of a cell file (experiments/cells/<name>.toml)."""
 
     robot: str = choice(ROBOTS.names, DEFAULT_ROBOT, table="arm")  # in replicate.robots
-    fMo: Pose = section(Pose, table="arm")  # the target in the robot base frame f
+    fMo: Pose | None = section(Pose, None, table="arm")  # the fixed target in f (hand mount)
+    eMo: Pose | None = section(Pose, None, table="arm")  # the target on the tool (world mount)
     mode: str = choice(ARM_MODES, table="arm")  # dynamic: motors, physics; kinematic: exact
     physics_dt: float = positive(1.0, table="arm")  # the control period: whole physics steps
     q_seed: Array | None = custom(  # the seed (rad) of the IK of the initial pose
@@ -84,9 +93,20 @@ class Cell:
         MAX_VELOCITY_TIME_CONSTANT_S, None, table="arm"
     )
     """tau (s): the joints track the (ramped) command as a first-order lag (none: at once)."""
-    true_eMc: Pose = section(Pose, name="true", table="hand_eye")  # as mounted
+    mount: str = choice(MOUNTS, "hand", table="hand_eye")  # the camera on the tool or fixed
+    true_eMc: Pose = section(Pose, name="true", table="hand_eye")  # as mounted: mMc, m = e or f
     believed_eMc: Pose | None = section(Pose, None, name="believed", table="hand_eye")
     """The mounting as the cell's own hand-eye calibration found it (None: the true one)."""
+
+    def check(self) -> None:
+        """ExperimentError unless the target is placed as the mount needs: fixed at fMo for
+        a camera on the tool, on the tool at eMo for a camera fixed in the world."""
+        needed, other = ("eMo", "fMo") if self.mount == "world" else ("fMo", "eMo")
+        if getattr(self, needed) is None or getattr(self, other) is not None:
+            raise ExperimentError(
+                f"hand_eye.mount {self.mount!r} places the target at [arm.{needed}] alone: "
+                f"state it, and not [arm.{other}]"
+            )
 
 
 @dataclass(frozen=True)
@@ -137,6 +157,8 @@ class ArmConfig(Cell):
         "max_joint_acceleration",
         "velocity_time_constant_s",
         "cell",
+        "eMo",
+        "mount",
     )
 
     @staticmethod
@@ -198,6 +220,7 @@ def load_cell(name: str, ranges: dict[str, tuple[str, str, str]] | None = None) 
         t = Table(data, "", noted)
         cell = read_fields(Cell, t)
         t.done()
+        cell.check()
     except ExperimentError as exc:
         raise ExperimentError(f"cell file {path}: {exc}") from None
     if ranges is not None:
@@ -206,10 +229,10 @@ def load_cell(name: str, ranges: dict[str, tuple[str, str, str]] | None = None) 
 
 
 def exact_hand_eye(exp: Experiment) -> Experiment:
-    """The experiment with the controller believing the true camera mounting (the variant
-    ``exact_eMc``). It logs no images: the claims read its velocities, poses and points,
-    and an image that is not logged is drawn only around the dots
-    (``replicate.rendering``'s ``dots_only``)."""
+    """The experiment with the controller believing the true camera mounting, on the tool
+    or in the world (the variant ``exact_eMc``). It logs no images: the claims read its
+    velocities, poses and points, and an image that is not logged is drawn only around the
+    dots (``replicate.rendering``'s ``dots_only``)."""
     config = exp.platform_config
     if not isinstance(config, ArmConfig):
         raise ExperimentError(f"{exp.name}: the exact_eMc variant needs a robot experiment")
