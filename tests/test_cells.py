@@ -111,7 +111,7 @@ def test_robot_is_cell_for_the_shipped_cells():
         resolve("3", "panda").to_json()
         == resolve("3", run(["run", "3", "--robot", "panda"]).cell).to_json()
     )
-    assert cells() == ["panda", "viper850"]
+    assert cells() == ["panda", "viper850", "viper850_eye_to_hand"]
 
 
 def test_an_experiment_names_its_cell_file_relative_to_itself(tmp_path):

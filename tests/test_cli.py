@@ -7,6 +7,7 @@ from helpers import assert_usage_error, replicate
 
 from replicate.cli import main
 from replicate.experiments import EXPERIMENTS_DIR, load
+from replicate.platforms.arm_config import load_cell
 
 A1 = (EXPERIMENTS_DIR / "A1.toml").read_text()
 
@@ -23,7 +24,9 @@ def test_list_prints_one_line_per_experiment_then_the_cells():
     assert {where for _, where in rows} == {"free_camera", "viper850"}
     listed = [line.split()[:3] for line in cells.splitlines()[1:]]
     shipped = sorted(p.stem for p in (EXPERIMENTS_DIR / "cells").glob("*.toml"))
-    assert listed == [[name, "robot", name] for name in shipped] and "panda" in shipped
+    robots = [load_cell(name).robot for name in shipped]
+    assert listed == [[name, "robot", robot] for name, robot in zip(shipped, robots, strict=True)]
+    assert {"panda", "viper850"} <= set(robots)
 
 
 def test_run_writes_the_default_log_and_prints_the_summary(tmp_path):
