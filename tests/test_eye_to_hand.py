@@ -148,9 +148,17 @@ def test_the_other_robot_experiments_converge_with_a_fixed_camera(tmp_path, name
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="held joint velocities translate a fixed camera's view: the exact placement's "
+    "B1 run moves at 0.84 mm/s (0.63 kinematic), the error's at 0.65 (docs/results.md)",
+)
 def test_the_placement_error_causes_B1s_translational_velocities(tmp_path):
     """B1's paired runs (test_arm's on the hand): the camera placement error's smooth
-    translational velocity at least 3 times that of the exact placement."""
+    translational velocity at least 3 times that of the exact placement. It does not carry
+    over: joint velocities held over a period move the target along a chord of its arc
+    about the camera (1 m away), a translation the controller corrects, larger than the
+    placement error's."""
     exp = resolve("B1", CELL)
     exact = VARIANTS["exact_eMc"](exp)
     assert exact.platform_config.believed_eMc == load_cell(CELL).true_eMc
