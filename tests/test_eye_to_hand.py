@@ -168,3 +168,10 @@ def test_the_placement_error_causes_B1s_translational_velocities(tmp_path):
     with_error, without = (translational_speeds(log, 10).max() for log in logs)
     print(f"B1 eye-to-hand smooth max |v|: {with_error * 1e3:.3f} against {without * 1e3:.3f} mm/s")
     assert with_error >= 3 * without
+
+
+def test_a_fixed_camera_the_arm_cannot_serve_is_refused_naming_both(tmp_path):
+    far = cell_file(tmp_path, "translation = [1.34, 0.3, 0.5]", "translation = [3.0, 0.3, 0.5]")
+    with pytest.raises(ExperimentError) as caught:
+        build(resolve("B1", str(far)), "sp")
+    assert f"B1-cell on the cell {far}: initial pose unreachable" in str(caught.value)
