@@ -16,8 +16,9 @@ if TYPE_CHECKING:
 
 
 class ArmKind:
-    """``platform = "arm"``: the eye-in-hand camera on a simulated robot, sensed through
-    rendered images (replicate.platforms.arm)."""
+    """``platform = "arm"``: a camera on a simulated robot's tool, or fixed in the world
+    and looking at the target the tool carries (the cell's mount), sensed through rendered
+    images (replicate.platforms.arm)."""
 
     renders = True
     config = ArmConfig  # its sections' fields
