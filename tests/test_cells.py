@@ -111,7 +111,7 @@ def test_robot_is_cell_for_the_shipped_cells():
         resolve("3", "panda").to_json()
         == resolve("3", run(["run", "3", "--robot", "panda"]).cell).to_json()
     )
-    assert cells() == ["iiwa", "panda", "viper850", "xarm6"]
+    assert cells() == ["iiwa", "panda", "viper850", "viper850_eye_to_hand", "xarm6"]
 
 
 def test_an_experiment_names_its_cell_file_relative_to_itself(tmp_path):
@@ -216,7 +216,8 @@ def test_a_cell_that_cannot_run_an_experiment_is_refused_naming_both(
     [
         (
             ("run", "1", "--cell", "ur5"),
-            "--cell: unknown cell 'ur5'; choose one of panda, viper850",
+            "--cell: unknown cell 'ur5'; choose one of iiwa, panda, viper850, "
+            "viper850_eye_to_hand, xarm6",
         ),
         (("run", "A1", "--cell", "panda"), "--cell: a cell runs robot experiments"),
         (("run", "1", "--cell", "nowhere.toml"), "no such cell file: nowhere.toml"),

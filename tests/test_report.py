@@ -198,8 +198,7 @@ def test_report_from_logs_reports_what_is_there_and_names_what_is_missing(
     assert main(args) == 0
     (line,) = capsys.readouterr().err.strip().splitlines()
     missing = (
-        "A2-pp.mcap, A1-sp.mcap, A1-pp.mcap, B1-sp.mcap, B1-sp-exact_eMc.mcap, "
-        "B1-sp-realistic.mcap"
+        "A2-pp.mcap, A1-sp.mcap, A1-pp.mcap, B1-sp.mcap, B1-sp-exact_eMc.mcap, B1-sp-realistic.mcap"
     )
     assert f"6 of 9 logs missing from {tmp_path}, not reported: {missing}" in line
     assert f"`replicate report A1 A2 B1 --log-dir {tmp_path}`" in line
@@ -232,11 +231,13 @@ def test_report_logs_are_identical_on_one_worker_or_two(tmp_path):
         logs[workers] = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
         pages[workers] = out.read_text().replace(f"{folder}/", "")  # the log folder named
         progress = result.stderr.splitlines()
-        assert re.fullmatch(rf"ran 3 runs in [\d.]+ s on {workers} workers?", progress[0])
+        assert re.fullmatch(rf"ran 4 runs in [\d.]+ s on {workers} workers?", progress[0])
         assert re.fullmatch(r"read the logs in [\d.]+ s; writing figures and the page \.\.\.",
                             progress[1])  # fmt: skip
         assert re.fullmatch(r"figures and page written in [\d.]+ s", progress[2])
-    assert sorted(logs["1"]) == ["A4-pp.mcap", "A4-sp.mcap", "B4short-sp.mcap"]
+    assert sorted(logs["1"]) == [
+        "A4-pp.mcap", "A4-sp.mcap", "B4short-sp-realistic.mcap", "B4short-sp.mcap"
+    ]  # fmt: skip
     assert logs["1"] == logs["2"] and pages["1"] == pages["2"]
 
 
@@ -298,7 +299,7 @@ def test_a_signal_stops_the_report_at_once_writing_no_page(tmp_path, signum, wor
         assert time.monotonic() - sent < 8, [p for p in workers_pids if alive(p)]
         time.sleep(0.05)
     logs = sorted(folder.iterdir())
-    assert [p.name for p in logs] == ["Bx-sp.mcap", "By-sp.mcap"][:started]
+    assert [p.name for p in logs] == sorted(["Bx-sp.mcap", "Bx-sp-realistic.mcap"][:started])
     for log in logs:
         assert read_messages(log, "/servo")[-1]["status"] == "interrupted"
 
