@@ -20,7 +20,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Self
 
-from replicate.config import ExperimentError, Table, choice, flag, key_rows, read_fields, text
+from replicate.config import (
+    ExperimentError,
+    Table,
+    choice,
+    flag,
+    key_rows,
+    options_text,
+    read_fields,
+    text,
+)
 from replicate.registry import Registry
 from replicate.variants import VARIANTS
 
@@ -119,14 +128,15 @@ def read_claims(t: Table, sets: tuple[str, ...]) -> dict[str, dict[str, ClaimSpe
         claims[features] = {}
         for name in list(per_set.data):
             table = per_set.table(name)
-            kind_name = table.data.get("kind", name)
-            if kind_name not in CLAIMS:
-                raise ExperimentError(
-                    f"{table.where}: unknown claim {str(kind_name)[:40]!r}; name one of "
-                    f"{', '.join(CLAIMS.names())}, or give its kind"
-                )
             if "kind" in table.data:  # a second claim of a kind, under its own name
-                table.choice("kind", CLAIMS.names())
+                kind_name = table.choice("kind", CLAIMS.names())
+            elif name in CLAIMS:
+                kind_name = name
+            else:
+                raise ExperimentError(
+                    f"{table.where}: unknown claim; give its kind, one of "
+                    f"{options_text(CLAIMS.names())}"
+                )
             kind = CLAIMS[kind_name]
             spec = kind.read(table)
             for other in kind.needs_sets:

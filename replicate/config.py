@@ -142,7 +142,7 @@ class Table:
         if key in self.data and value not in options:
             raise ExperimentError(
                 f"{self._name(key)}: unknown value {_short(value)}; choose one of "
-                f"{', '.join(options)}"
+                f"{options_text(options)}"
             )
         return value
 
@@ -180,6 +180,20 @@ class Table:
 
 def _interval(low: float, high: float, above: bool) -> str:
     return f"{'(' if above else '['}{low:g}, {high:g}]"
+
+
+OPTIONS_SHOWN = 160
+"""The most characters of a list of choices a one-line message shows."""
+
+
+def options_text(options: tuple[str, ...]) -> str:
+    """The choices for a message: all of them, or the first ones and where the rest are
+    listed when they would not fit one line (``OPTIONS_SHOWN``)."""
+    text = ", ".join(options)
+    if len(text) <= OPTIONS_SHOWN:
+        return text
+    shown = text[:OPTIONS_SHOWN].rsplit(", ", 1)[0]
+    return f"{shown}, ... ({len(options)} in all: docs/experiment-format.md lists them)"
 
 
 def _short(value: Any, length: int = 60) -> str:

@@ -58,11 +58,11 @@ BAD_CLAIMS = {  # refused as the file is read (in-process: each case costs no in
     ),
     "an unknown claim": (
         edited("[paper.claims.sp.converges]", "[paper.claims.sp.looks_nice]"),
-        "unknown claim 'looks_nice'",
+        "paper.claims.sp.looks_nice: unknown claim; give its kind, one of converges,",
     ),
     "an unknown kind": (
         edited("[paper.claims.sp.converges]", '[paper.claims.sp.mine]\nkind = "nice"'),
-        "unknown claim 'nice'",
+        "paper.claims.sp.mine.kind: unknown value 'nice'; choose one of converges,",
     ),
     "a bound out of range": (
         edited("tolerance = 1e-9  # round-off", "tolerance = -1.0  # round-off"),

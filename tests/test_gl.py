@@ -323,3 +323,31 @@ def test_dots_only_draws_what_the_detector_reads(client, kind):
         assert np.count_nonzero(dots == 255) > 0.9 * dots.size  # the plate is not drawn
     print(f"{kind}: dots_only against the whole image, largest centroid difference {worst:.2g} px")
     assert worst < 0.01
+
+
+@pytest.mark.parametrize("lens", ["fisheye", "barrel"])
+@pytest.mark.parametrize("kind", [pytest.param("gl", marks=needs_gl), "tiny"])
+def test_dots_only_through_the_cube_map_draws_what_the_detector_reads(client, lens, kind):
+    """The same through the cube map's remap (the fish-eye, a distorted perspective lens):
+    the faces are drawn only over what the remap of the boxes around the dots reads
+    (``FisheyeRenderer.dot_regions``); the dots come out where the whole image has them,
+    within the bound above, and the rest is the image of empty space."""
+    from dataclasses import replace
+
+    from test_rendering import looking_at_target
+
+    camera = FISHEYE if lens == "fisheye" else replace(PERSPECTIVE, k1=-0.05)
+    renderer = renderer_for(camera, kind=kind)
+    assert isinstance(renderer, FisheyeRenderer)
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(20):
+        fMc = fMo @ looking_at_target(rng)
+        whole, dots = renderer.render(client, fMc), renderer.render(client, fMc, dots_only=True)
+        a, b = detect_dots(whole, 4, 5000), detect_dots(dots, 4, 5000)
+        assert len(a.centroids) == len(b.centroids) == 4
+        worst = max(worst, float(np.abs(a.centroids - b.centroids).max()))
+        empty = renderer.render(client, fMc @ pose([0.0, 0.0, -10.0], [0.0, 0.0, 0.0]))
+        assert np.count_nonzero(dots == empty) > 0.9 * dots.size  # the plate is not drawn
+    print(f"{lens} {kind}: dots_only against the whole image, largest difference {worst:.2g} px")
+    assert worst < 0.01

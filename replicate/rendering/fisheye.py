@@ -42,9 +42,11 @@ from replicate.cameras.perspective import PerspectiveCamera
 from replicate.geometry import Array, inverse, rotation, transform_points
 from replicate.rendering.perspective import (
     BACKGROUND,
+    DOT_MARGIN,
     PerspectiveRenderer,
     Window,
     WindowRenderer,
+    in_frustum,
     merged_boxes,
     seen_windows,
     supersampled,
@@ -67,7 +69,11 @@ MARGIN = 2
 """Pixels added around the part of the fish-eye image that reads a face's window."""
 
 OUTLINE_POINTS = 33
-"""Points on each side of a face's window projected to bound the fish-eye pixels it serves."""
+"""Points on each side of a face's window (or edge of a shape's box) projected to bound the
+fish-eye pixels it serves."""
+
+EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1])
+"""The twelve edges of a box whose eight corners are indexed by their bits (x, y, z)."""
 
 
 FaceFactory = Callable[[CameraModel, float, float], WindowRenderer]
@@ -119,6 +125,7 @@ class FisheyeRenderer:
         face_of = np.argmax(np.nan_to_num(rays) @ axes_c.T, axis=-1)
         self.map_u = np.full(uv.shape[:2], -1.0, dtype=np.float32)
         self.map_v = np.full(uv.shape[:2], -1.0, dtype=np.float32)
+        self._face_of = np.full(uv.shape[:2], -1, dtype=np.int8)  # the face serving a pixel
         self._faces: list[tuple[Array, WindowRenderer, int]] = []
         offset = 0
         for index, cRk in enumerate(FACE_ROTATIONS_C.values()):
@@ -133,6 +140,7 @@ class FisheyeRenderer:
             face_camera = PerspectiveCamera(
                 focal, focal, -lo[0], -lo[1], width=int(size[0]), height=int(size[1])
             )
+            self._face_of[serves] = len(self._faces)
             self.map_u[serves] = uv_f[:, 0] - lo[0] + offset
             self.map_v[serves] = uv_f[:, 1] - lo[1]
             cMk = np.eye(4)
@@ -161,22 +169,27 @@ class FisheyeRenderer:
         return windows
 
     def render(self, client: int, fMc: ArrayLike, dots_only: bool = False) -> NDArray[np.uint8]:
-        """The image (height x width, uint8) seen from the camera pose ``fMc`` (world frame f).
-        ``dots_only`` draws it whole all the same: a margin in the fish-eye's pixels is no fixed
-        margin in a face's, so its faces' windows are not cut to the dots."""
+        """The image (height x width, uint8) seen from the camera pose ``fMc`` (world frame f);
+        with ``dots_only``, drawn only around the dots (``dot_regions``), the rest empty space,
+        for the images that are not logged."""
         fMc = np.asarray(fMc, dtype=float)
+        if dots_only:
+            regions = self.dot_regions(client, fMc)
+            windows = self._read_windows(regions)
+        else:
+            windows, regions = self.windows(client, fMc), []
         atlas = self._atlas
         for x, y, w, h in self._drawn:  # empty again what the last frame drew
             atlas[y : y + h, x : x + w] = BACKGROUND
-        self._drawn, regions = [], []
-        for (cMk, renderer, offset), windows in zip(
-            self._faces, self.windows(client, fMc), strict=True
-        ):
-            for window in windows:
+        self._drawn = []
+        for (cMk, renderer, offset), face_windows in zip(self._faces, windows, strict=True):
+            for window in face_windows:
                 x, y, w, h = window
                 face = renderer.render(client, fMc @ cMk, window)
                 atlas[y : y + h, offset + x : offset + x + w] = face
                 self._drawn.append((offset + x, y, w, h))
+                if dots_only:
+                    continue
                 x0, y0, x1, y1 = self._reading(cMk[:3, :3], renderer.camera, window)
                 if x1 > x0 and y1 > y0:  # empty: the window lies outside the fish-eye's view
                     regions.append((x0, y0, x1, y1))
@@ -187,6 +200,51 @@ class FisheyeRenderer:
             return image
         size = (self.camera.width, self.camera.height)
         return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+    def dot_regions(self, client: int, fMc: Array) -> list[tuple[int, ...]]:
+        """The boxes (x0, y0, x1, y1) of the fine fish-eye image around the dark shapes (the
+        dots, ``Scene.dark``): each bounds the image of its shape's box (its twelve edges,
+        ``OUTLINE_POINTS`` points each), grown by ``DOT_MARGIN`` pixels of the output image
+        (what the dot detector reads, as ``seen_part``'s) and aligned to its pixels; the
+        whole image where a box reaches outside the model's domain. A shape that no face
+        sees (``in_frustum``) has none."""
+        scene = scene_of(client)
+        corners_c = transform_points(inverse(fMc), scene.corners_w(client)[scene.dark])
+        faces = [(renderer.camera, inverse(cMk)) for cMk, renderer, _ in self._faces]
+        seen = [
+            in_frustum(f, transform_points(kMc, corners_c), self.near, self.far) for f, kMc in faces
+        ]
+        corners_c = corners_c[np.any(seen, axis=0)]
+        t = np.linspace(0.0, 1.0, OUTLINE_POINTS)[:, None, None]
+        ends = corners_c[:, EDGES]  # (n, 12, 2, 3)
+        points = ends[:, None, :, 0] + t * (ends[:, None, :, 1] - ends[:, None, :, 0])
+        camera, k = self.camera, self.supersampling
+        size = np.array([camera.width, camera.height])
+        if not np.all(camera.projectable(points)):
+            return [(0, 0, k * camera.width, k * camera.height)]
+        boxes = []
+        for uv in camera.project(points).reshape(len(corners_c), -1, 2):
+            lo = np.maximum(np.floor(uv.min(axis=0) + 0.5) - DOT_MARGIN, 0)
+            hi = np.minimum(np.floor(uv.max(axis=0) + 0.5) + DOT_MARGIN + 1, size)
+            boxes.append((*(k * lo).astype(int).tolist(), *(k * hi).astype(int).tolist()))
+        return merged_boxes(boxes)
+
+    def _read_windows(self, regions: list[tuple[int, ...]]) -> list[list[Window]]:
+        """The windows of each face that the remap of the fine fish-eye boxes ``regions``
+        reads: the pixels its bilinear interpolation samples, ``floor(map)`` and the next."""
+        found: list[list[tuple[int, ...]]] = [[] for _ in self._faces]
+        for x0, y0, x1, y1 in regions:
+            served = self._face_of[y0:y1, x0:x1]
+            map_u, map_v = self.map_u[y0:y1, x0:x1], self.map_v[y0:y1, x0:x1]
+            for index in np.unique(served[served >= 0]):
+                _, renderer, offset = self._faces[index]
+                here = served == index
+                u, v = np.floor(map_u[here]) - offset, np.floor(map_v[here])
+                face = renderer.camera
+                lo = np.maximum([u.min(), v.min()], 0).astype(int)
+                hi = np.minimum([u.max() + 2, v.max() + 2], [face.width, face.height])
+                found[index].append((*lo.tolist(), *hi.astype(int).tolist()))
+        return [[(a, b, c - a, d - b) for a, b, c, d in merged_boxes(f)] for f in found]
 
     def _remap(self, map_u: Array, map_v: Array) -> NDArray[np.uint8]:
         """The atlas sampled (bilinearly) at the pixels ``(map_u, map_v)``; black outside."""

@@ -43,13 +43,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from replicate.bullet import silenced
 from replicate.cameras import CameraModel
-from replicate.geometry import Array
+from replicate.geometry import Array, inverse, transform_points
 from replicate.rendering.perspective import (
     LIGHT_AMBIENT,
     LIGHT_DIFFUSE,
     LIGHT_DIRECTION,
     Window,
     cropped,
+    in_frustum,
     projection_matrix,
     seen_part,
     supersampled,
@@ -266,21 +267,30 @@ class GLRenderer:
             fbo, colour, resolved = _framebuffers(
                 self.ctx, (k * size[0], k * size[1]), self.samples, size
             )
-            self._draw(client, fbo, P @ V, (k * w, k * h))
+            self._draw(client, fbo, P @ V, fine, np.asarray(fMc, dtype=float))
             return self._resolve(colour, resolved, (w, h))
 
-    def _draw(self, client: int, fbo: Any, clip_from_w: Array, size: tuple[int, int]) -> None:
-        """Clears and draws the scene into the fine framebuffer's bottom-left ``size``."""
+    def _draw(
+        self, client: int, fbo: Any, clip_from_w: Array, fine: CameraModel, fMc: Array
+    ) -> None:
+        """Clears and draws the scene into the fine framebuffer's bottom-left part, the image
+        of the fine camera ``fine``; the shapes whose boxes lie outside its frustum are not
+        drawn (``in_frustum``: they have no pixel there)."""
         ctx = self.ctx
         draw = _draw_program(ctx)
         fbo.use()
-        fbo.viewport = (0, 0, *size)
-        fbo.scissor = (0, 0, *size)
+        fbo.viewport = (0, 0, fine.width, fine.height)
+        fbo.scissor = (0, 0, fine.width, fine.height)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.front_face = "cw"  # counter-clockwise triangles turn clockwise under the y flip
         fbo.clear(1.0, 1.0, 1.0, 1.0, depth=1.0)
         scene = scene_of(client)
-        for shape, fMv in zip(scene.shapes, scene.poses(client), strict=True):
+        poses = scene.poses(client)
+        corners_c = transform_points(inverse(fMc), scene.corners_w(client, poses))
+        seen = in_frustum(fine, corners_c, self.near, self.far)
+        for shape, fMv, drawn in zip(scene.shapes, poses, seen, strict=True):
+            if not drawn:
+                continue
             draw["clip_from_v"].write((clip_from_w @ fMv).T.astype("f4").tobytes())
             draw["fRv"].write(fMv[:3, :3].T.astype("f4").tobytes())
             draw["colour"].value = shape.rgba[:3]

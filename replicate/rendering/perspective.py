@@ -128,14 +128,12 @@ def cropped(camera: CameraModel, window: Window) -> CameraModel:
     return replace(camera, u0=camera.u0 - x, v0=camera.v0 - y, width=w, height=h)
 
 
-def seen_windows(
-    camera: CameraModel, corners: Array, near: float, far: float, margin: int = SEEN_MARGIN
-) -> list[Window]:
-    """The rectangles of ``camera``'s image that bound the boxes whose corners (n, 8, 3) are
-    given in its frame (module docstring), each grown by ``margin`` pixels, those that
-    overlap merged into the rectangle that bounds them; none when it sees no box."""
+def in_frustum(camera: CameraModel, corners: Array, near: float, far: float) -> Array:
+    """Whether each box, its corners (n, 8, 3) in the camera's frame, may reach the frustum
+    of the pixels [-1/2, W - 1/2] x [-1/2, H - 1/2] between ``near`` and ``far``: False
+    only where all its corners lie outside one of the frustum's planes (it has no pixel)."""
     X, Y, Z = corners[..., 0], corners[..., 1], corners[..., 2]
-    inside = [  # >= 0 inside each plane of the frustum of pixels [-1/2, W - 1/2] x [-1/2, H - 1/2]
+    inside = [  # >= 0 inside each plane of the frustum
         camera.fu * X + (camera.u0 + 0.5) * Z,
         (camera.width - 0.5 - camera.u0) * Z - camera.fu * X,
         camera.fv * Y + (camera.v0 + 0.5) * Z,
@@ -143,8 +141,17 @@ def seen_windows(
         Z - near,
         far - Z,
     ]
-    seen = ~np.any([np.all(d < 0, axis=-1) for d in inside], axis=0)
-    if np.any(Z[seen] <= near):
+    return ~np.any([np.all(d < 0, axis=-1) for d in inside], axis=0)
+
+
+def seen_windows(
+    camera: CameraModel, corners: Array, near: float, far: float, margin: int = SEEN_MARGIN
+) -> list[Window]:
+    """The rectangles of ``camera``'s image that bound the boxes whose corners (n, 8, 3) are
+    given in its frame (module docstring), each grown by ``margin`` pixels, those that
+    overlap merged into the rectangle that bounds them; none when it sees no box."""
+    seen = in_frustum(camera, corners, near, far)
+    if np.any(corners[seen][..., 2] <= near):
         return [(0, 0, camera.width, camera.height)]
     size = np.array([camera.width, camera.height])
     boxes = []

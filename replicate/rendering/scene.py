@@ -122,9 +122,10 @@ class Scene:
                     links[body, link] = _matrix(state[4], state[5])
         return np.array([links[s.body, s.link] @ s.lMv for s in self.shapes]).reshape(-1, 4, 4)
 
-    def corners_w(self, client: int) -> Array:
-        """The corners (n, 8, 3) of the shapes' bounding boxes now, in the world frame f."""
-        fMv = self.poses(client)
+    def corners_w(self, client: int, fMv: Array | None = None) -> Array:
+        """The corners (n, 8, 3) of the shapes' bounding boxes now (at the poses ``fMv`` of
+        ``poses`` where given), in the world frame f."""
+        fMv = self.poses(client) if fMv is None else fMv
         return np.einsum("nij,nkj->nki", fMv[:, :3, :3], self.corners) + fMv[:, None, :3, 3]
 
 
