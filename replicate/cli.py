@@ -105,6 +105,20 @@ def with_renderer(exp: Experiment, renderer: str | None) -> Experiment:
     return replace(exp, platform_config=replace(exp.platform_config, renderer=renderer))
 
 
+def add_cell(p: argparse.ArgumentParser) -> None:
+    """--cell (and --robot, its alias for the shipped cells) of a command that runs
+    experiments."""
+    p.add_argument(
+        "--cell", help="run the robot experiments on this cell: a shipped one "
+        f"({', '.join(cells())}; default {DEFAULT_CELL}, the paper's robot, or the cell the "
+        "file names) or a cell .toml file",
+    )  # fmt: skip
+    p.add_argument(
+        "--robot", dest="cell", choices=cells(),
+        help="the same as --cell, for the shipped cells",
+    )  # fmt: skip
+
+
 def experiments_named(names: list[str], cell: str | None) -> list[Experiment]:
     """The experiments a command names: ids, robot numbers, files, or ``all`` (every
     shipped one; with --cell, every robot experiment, on that cell)."""
@@ -287,15 +301,7 @@ def parser() -> argparse.ArgumentParser:
         "--force", action="store_true",
         help="overwrite an existing --out file that is not a log of replicate",
     )  # fmt: skip
-    p.add_argument(
-        "--cell", help="run the robot experiments on this cell: a shipped one "
-        f"({', '.join(cells())}; default {DEFAULT_CELL}, the paper's robot, or the cell the "
-        "file names) or a cell .toml file",
-    )  # fmt: skip
-    p.add_argument(
-        "--robot", dest="cell", choices=cells(),
-        help="the same as --cell, for the shipped cells",
-    )  # fmt: skip
+    add_cell(p)
     p.add_argument(
         "--renderer", choices=RENDERERS,
         help="draw the images with OpenGL (gl), pybullet's TinyRenderer (tiny), or OpenGL "

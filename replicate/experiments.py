@@ -166,6 +166,24 @@ def _on_cell(config: Any) -> str:
     return ""
 
 
+def rerun_name(exp: Experiment) -> str:
+    """What names ``exp`` on a command line: a shipped experiment's id (B1), else its file
+    (else its name)."""
+    if not exp.source:
+        return exp.name
+    source = Path(exp.source)
+    return source.stem if source.parent == EXPERIMENTS_DIR else str(source)
+
+
+def cell_option(exp: Experiment) -> str:
+    """The option that reruns ``exp`` on its cell (`` --cell iiwa``), or nothing on the
+    default cell and for an experiment that runs on none."""
+    config = exp.platform_config
+    if isinstance(config, ArmConfig) and cell_stem(config.cell) != DEFAULT_CELL:
+        return f" --cell {config.cell}"
+    return ""
+
+
 def _on(data: dict[str, Any], path: Path, cell: str | None) -> dict[str, Any]:
     """A file's contents on ``cell`` (--cell) where given, else on the cell the file names,
     a cell file named relative to the experiment's file."""

@@ -226,3 +226,23 @@ def test_a_cell_that_cannot_run_an_experiment_is_refused_naming_both(
 )
 def test_bad_cell_options_are_one_line_and_exit_2(args, message):
     assert_usage_error(replicate(*args), message)
+
+
+def test_report_runs_a_cell_and_names_it_where_logs_are_missing(tmp_path, capsys):
+    """`report --cell` reports the robot experiments on that cell; the line naming missing
+    logs gives the command that makes them, --cell included."""
+    args = ["report", "1", "--cell", "panda", "--from-logs", str(tmp_path), "-o", "r.html"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "B1-panda-sp.mcap, B1-panda-sp-exact_eMc.mcap" in err
+    assert f"`replicate report B1 --cell panda --log-dir {tmp_path}` runs them" in err
+
+
+def test_a_cell_runs_missing_variant_is_named_with_its_cell():
+    from replicate.analysis.claims.base import Claim
+    from replicate.analysis.verdicts import claim_lines
+
+    exp = resolve("B1", "iiwa")
+    claim = Claim("hand_eye_cause", "bound", "needs the run B1-iiwa-sp-exact_eMc", None)
+    (_, line) = claim_lines(exp, [("sp", claim)], "sp")
+    assert line.endswith(f"`replicate report {exp.source} --cell iiwa` runs it")

@@ -110,9 +110,8 @@ def _say(args: argparse.Namespace, text: str) -> None:
 def cmd_report(args: argparse.Namespace) -> int:
     from replicate.analysis.report import log_paths
     from replicate.cli import experiments_named
-    from replicate.experiments import available, load
 
-    experiments = experiments_named(args.experiments, None) or [load(p) for p in available()]
+    experiments = experiments_named(args.experiments or ["all"], args.cell)
     folder = args.log_dir if args.from_logs is None else args.from_logs
     logs = [path for exp in experiments for path in log_paths(exp, folder)]
     check_files([("--out", args.out)], logs)
@@ -259,7 +258,7 @@ def _plot_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _report_parser(subparsers: argparse._SubParsersAction) -> None:
-    from replicate.cli import add_workers
+    from replicate.cli import add_cell, add_workers
 
     p = subparsers.add_parser(
         "report",
@@ -289,6 +288,7 @@ def _report_parser(subparsers: argparse._SubParsersAction) -> None:
         help="where the runs write their logs (default logs)",
     )  # fmt: skip
     add_workers(p)
+    add_cell(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or phase lines")
     p.add_argument(
         "--strict", action="store_true",

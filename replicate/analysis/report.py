@@ -32,7 +32,7 @@ from replicate.analysis.scan import MAX_CHUNK_BYTES
 from replicate.analysis.verdicts import tally, uncounted_note, variant_note
 from replicate.errors import UsageError
 from replicate.executor import Interrupts, worker_count
-from replicate.experiments import Experiment
+from replicate.experiments import Experiment, cell_option, rerun_name
 from replicate.platforms import PLATFORMS
 from replicate.runs import Job, run_jobs
 from replicate.status import Status
@@ -167,7 +167,9 @@ def existing_logs(
 
 def missing_line(missing: Sequence[PlannedRun], expected: int, folder: Path) -> str:
     """One line naming the logs ``--from-logs`` did not find, and how to make them."""
-    names = sorted({run.exp.name for run in missing})
+    names = sorted({rerun_name(run.exp) for run in missing})
+    cells = {cell_option(run.exp) for run in missing}  # one --cell per command
+    names += [c.strip() for c in cells if c] if len(cells) == 1 else []
     return (
         f"{len(missing)} of {expected} logs missing from {folder}, not reported: "
         f"{', '.join(run.path.name for run in missing)}; `replicate report {' '.join(names)} "

@@ -10,7 +10,7 @@ from pathlib import Path
 from replicate.analysis.claims.base import Claim, Evidence, Run, check_all
 from replicate.analysis.load import load_logs
 from replicate.analysis.metrics import analyze
-from replicate.experiments import Experiment
+from replicate.experiments import Experiment, cell_option
 
 
 def run_claims(exp: Experiment, logs: Mapping[str, Path]) -> list[tuple[str, Claim]]:
@@ -32,7 +32,7 @@ def claim_lines(exp: Experiment, claims: Iterable[tuple[str, Claim]], features: 
     for claim in mine:
         text = claim.line()
         if claim.passed is None and "needs the run" in claim.measured:
-            text += f"; `replicate report {exp.source or exp.name}` runs it"
+            text += f"; `replicate report {exp.source or exp.name}{cell_option(exp)}` runs it"
         lines.append(f"    {text}")
     return lines
 
