@@ -66,8 +66,10 @@ def test_readme_cheap_commands_run_as_written(tmp_path):
 
 @pytest.mark.slow
 def test_readme_every_command_runs_as_written(tmp_path):
-    """Every command, your own experiment file (``my.toml``) a copy of A1's."""
+    """Every command, your own experiment file (``my.toml``) a copy of A1's, your own cell
+    (``my_cell.toml``) a copy of the xArm6's (its URDF is pybullet's)."""
     shutil.copy(EXPERIMENTS_DIR / "A1.toml", tmp_path / "my.toml")
+    shutil.copy(EXPERIMENTS_DIR / "cells" / "xarm6.toml", tmp_path / "my_cell.toml")
     found = every_command()
     assert len(found) > len(commands()) and "replicate run my.toml" in found
     for command in found:
