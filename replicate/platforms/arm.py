@@ -35,6 +35,7 @@ from replicate.geometry import Array, inverse, transform_points
 from replicate.log import NUMBER_ARRAY, STEP
 from replicate.platforms.actuation import actuation_for
 from replicate.platforms.base import Observation, logs_image
+from replicate.platforms.held_joints import held_joints, hold
 from replicate.platforms.kinds import Built
 from replicate.platforms.mounts import HandMount, Mount, WorldMount
 from replicate.rendering import DISC_RADIUS, Renderer, load_target, renderer_for
@@ -105,6 +106,11 @@ class Arm:
             )
         self.target = load_target(self.client, self.mount.fMo(self.model.fMe(self.q0)))
         self.joint_ids = list(self.model.joint_indices)
+        hold(
+            self.client,
+            self.robot,
+            held_joints(self.client, self.robot, self.model.joint_indices, self.model.ee_link),
+        )
         self.efforts = [
             p.getJointInfo(self.robot, j, physicsClientId=self.client)[10] for j in self.joint_ids
         ]

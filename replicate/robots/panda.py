@@ -17,8 +17,8 @@ referenced where pybullet installs it, with the meshes it names: nothing in it n
 changing. Its link frames ``panda_link1 .. panda_link7`` are DH frames 1..7 and
 ``panda_link8`` the flange, its joint angles equal to ``q``. The hand (``panda_hand``,
 turned -45 degrees about the flange axis) is fixed to the flange; its two prismatic finger
-joints are not joints of q: they stay closed, at their lower limit, where loading puts them
-and pybullet's default velocity motors (target 0) hold them.
+joints are not joints of q: the arm holds them half open, off their stops
+(``replicate.platforms.held_joints`` says why).
 
 The joint limits are Franka's documented ones (they are the URDF's ``safety_controller``
 soft limits; the URDF's ``limit`` tags, which pybullet enforces, are wider).
