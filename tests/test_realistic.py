@@ -125,7 +125,8 @@ def test_the_report_counts_the_claims_on_the_realistic_cell(tmp_path):
     out = tmp_path / "r.html"
     result = replicate("report", "1", "--log-dir", str(tmp_path), "-o", str(out), "-q")
     assert result.returncode == 0, result.stderr
-    (line, *failing) = result.stdout.strip().splitlines()
+    wrote, line, *failing = result.stdout.strip().splitlines()
+    assert wrote == f"wrote {out}"
     exp = resolve("B1")
     claims = exp.paper.claims["sp"]
     on = [name for name, spec in claims.items() if spec.measured_on == "realistic"]
