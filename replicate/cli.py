@@ -16,7 +16,7 @@ import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from replicate import __version__
 from replicate.errors import UsageError
@@ -50,6 +50,9 @@ from replicate.runs import Job, run_jobs
 from replicate.screen import summary_lines
 from replicate.servo import RunSummary
 from replicate.status import Status
+
+if TYPE_CHECKING:
+    from replicate.analysis.claims.base import Claim
 
 EXIT_USAGE = 2
 COMMAND_MODULES: tuple[str, ...] = (
@@ -119,6 +122,15 @@ def add_cell(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_junit(p: argparse.ArgumentParser) -> None:
+    """--junit FILE, for the commands that check the paper's claims (run, report)."""
+    p.add_argument(
+        "--junit", type=Path, metavar="FILE",
+        help="also write the claims as JUnit XML: one test suite per experiment, one test "
+        "case per claim (failures as failures, a run that could not be made as an error)",
+    )  # fmt: skip
+
+
 def experiments_named(names: list[str], cell: str | None) -> list[Experiment]:
     """The experiments a command names: ids, robot numbers, files, or ``all`` (every
     shipped one; with --cell, every robot experiment, on that cell)."""
@@ -141,7 +153,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("two runs would write the same log; name the experiments apart")
     for path in paths:
         check_output(path, args.force)
+    if args.junit:
+        from replicate.analysis.outputs import check_files
+
+        check_files([("--junit", args.junit)], paths)
     jobs = [Job(exp, features, path) for (exp, features), path in zip(runs, paths, strict=True)]
+    checked: list[tuple[str, str, Claim]] = []
+    lost: list[tuple[str, str, str]] = []  # experiment, log, why: the runs not made
     with Interrupts() as interrupts:
         if args.live is None:
             results = in_order(run_jobs(jobs, args.workers, interrupts, not args.quiet), jobs)
@@ -153,7 +171,15 @@ def cmd_run(args: argparse.Namespace) -> int:
             done = finished.setdefault(id(job.exp), [])
             done.append((job, summary))
             if len(done) == pending[id(job.exp)]:  # its claims may compare its sets
-                _print_runs(job.exp, done, interrupts.received is None)
+                verdicts = _print_runs(job.exp, done, interrupts.received is None)
+                checked += [(job.exp.name, features, claim) for features, claim in verdicts]
+                lost += [(job.exp.name, j.log.name, f"run {s.status}: {s.reason}")
+                         for j, s in done if s.status == Status.INTERRUPTED]  # fmt: skip
+    if args.junit:
+        from replicate.analysis.cli import write_junit
+        from replicate.analysis.junit import Missing
+
+        write_junit(args.junit, checked, [Missing(*run) for run in lost])
     return interrupts.code
 
 
@@ -164,9 +190,11 @@ def _by_experiment(jobs: list[Job]) -> list[tuple[Experiment, list[Job]]]:
     return list(groups.values())
 
 
-def _print_runs(exp: Experiment, done: list[tuple[Job, RunSummary]], claims: bool) -> None:
+def _print_runs(
+    exp: Experiment, done: list[tuple[Job, RunSummary]], claims: bool
+) -> list[tuple[str, Claim]]:
     """Each run's summary and log, then the verdicts of the paper's claims on it (not for
-    an interrupted run, whose log is not a result)."""
+    an interrupted run, whose log is not a result); the verdicts, (feature set, claim)."""
     complete = {job.features: job.log for job, s in done if s.status != Status.INTERRUPTED}
     verdicts = []
     if claims and complete and exp.paper.claims:
@@ -182,6 +210,7 @@ def _print_runs(exp: Experiment, done: list[tuple[Job, RunSummary]], claims: boo
 
             for line in claim_lines(exp, verdicts, job.features):
                 print(line)
+    return verdicts
 
 
 def workers(text: str) -> int:
@@ -302,6 +331,7 @@ def parser() -> argparse.ArgumentParser:
         help="overwrite an existing --out file that is not a log of replicate",
     )  # fmt: skip
     add_cell(p)
+    add_junit(p)
     p.add_argument(
         "--renderer", choices=RENDERERS,
         help="draw the images with OpenGL (gl), pybullet's TinyRenderer (tiny), or OpenGL "

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from replicate.analysis.claims.base import Claim
+    from replicate.analysis.junit import Missing
     from replicate.analysis.load import Log
     from replicate.experiments import Experiment
 
@@ -114,7 +115,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     experiments = experiments_named(args.experiments or ["all"], args.cell)
     folder = args.log_dir if args.from_logs is None else args.from_logs
     logs = [path for exp in experiments for path in log_paths(exp, folder)]
-    check_files([("--out", args.out)], logs)
+    check_files([("--out", args.out)] + ([("--junit", args.junit)] if args.junit else []), logs)
     if args.from_logs is None:
         _check_logs(logs)
     try:
@@ -150,7 +151,22 @@ def _report(
     if missing:
         line = report.missing_line(missing, expected, folder)
         print(f"replicate: warning: {line}", file=sys.stderr)
-    return _tally(report.all_claims(sections), args.strict)
+    claims = report.all_claims(sections)
+    if args.junit:
+        from replicate.analysis.junit import Missing
+
+        lost = [Missing(r.exp.name, r.path.name, f"log missing from {folder}") for r in missing]
+        write_junit(args.junit, claims, lost)
+    return _tally(claims, args.strict)
+
+
+def write_junit(
+    path: Path, claims: Sequence[tuple[str, str, Claim]], missing: Sequence[Missing]
+) -> None:
+    """--junit: the claims as JUnit XML (``replicate.analysis.junit``), written atomically."""
+    from replicate.analysis.junit import junit_xml
+
+    _writing(path, partial(_write_atomically, text=junit_xml(claims, missing)))
 
 
 def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
@@ -258,7 +274,7 @@ def _plot_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _report_parser(subparsers: argparse._SubParsersAction) -> None:
-    from replicate.cli import add_cell, add_workers
+    from replicate.cli import add_cell, add_junit, add_workers
 
     p = subparsers.add_parser(
         "report",
@@ -294,5 +310,6 @@ def _report_parser(subparsers: argparse._SubParsersAction) -> None:
         "--strict", action="store_true",
         help="exit 1 when a claim fails (for CI); the page is written either way",
     )  # fmt: skip
+    add_junit(p)
     _limit(p)
     p.set_defaults(func=cmd_report)
