@@ -176,8 +176,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 lost += [(job.exp.name, j.log.name, f"run {s.status}: {s.reason}")
                          for j, s in done if s.status == Status.INTERRUPTED]  # fmt: skip
     if args.junit:
-        from replicate.analysis.cli import write_junit
-        from replicate.analysis.junit import Missing
+        from replicate.analysis.junit import Missing, write_junit
 
         write_junit(args.junit, checked, [Missing(*run) for run in lost])
     return interrupts.code

@@ -15,7 +15,6 @@ written (``outputs``, checked before any work) are one line on stderr and exit c
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from collections import defaultdict
@@ -24,7 +23,7 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from replicate.analysis.outputs import check_files, check_folder
+from replicate.analysis.outputs import check_files, check_folder, write_atomically, writing
 from replicate.analysis.scan import MAX_CHUNK_BYTES
 from replicate.errors import UsageError
 from replicate.executor import Interrupts, Stopped, exit_code
@@ -34,7 +33,6 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from replicate.analysis.claims.base import Claim
-    from replicate.analysis.junit import Missing
     from replicate.analysis.load import Log
     from replicate.experiments import Experiment
 
@@ -49,15 +47,6 @@ WRITERS: dict[str, Callable[[pd.DataFrame, Path], None]] = {
 }
 
 
-def _writing(path: Path, write: Callable[[Path], object]) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write(path)
-    except OSError as exc:
-        raise UsageError(f"cannot write {path} ({exc.strerror}); choose another path") from None
-    print(f"wrote {path}")
-
-
 def cmd_analyze(args: argparse.Namespace) -> int:
     from replicate.analysis.load import load_logs
     from replicate.analysis.metrics import table, terminal
@@ -68,7 +57,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if not targets:
         print(terminal(df, args.wide))
     for kind, path in targets:
-        _writing(path, lambda p, kind=kind: WRITERS[kind](df, p))
+        writing(path, lambda p, kind=kind: WRITERS[kind](df, p))
     return 0
 
 
@@ -98,7 +87,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     figures = _figures(load_logs(args.logs, args.max_chunk_bytes), args.out, args.format)
     check_files([("--out", path) for path, _ in figures], args.logs)
     for path, draw in figures:
-        _writing(path, lambda p, draw=draw: plots.save(draw(), p))
+        writing(path, lambda p, draw=draw: plots.save(draw(), p))
     return 0
 
 
@@ -146,27 +135,18 @@ def _report(
     read = time.monotonic()
     _say(args, f"read the logs in {read - start:.1f} s; writing figures and the page ...")
     page = report.report_html(sections, missing)
-    _writing(args.out, partial(_write_atomically, text=page))
+    writing(args.out, partial(write_atomically, text=page))
     _say(args, f"figures and page written in {time.monotonic() - read:.1f} s")
     if missing:
         line = report.missing_line(missing, expected, folder)
         print(f"replicate: warning: {line}", file=sys.stderr)
     claims = report.all_claims(sections)
     if args.junit:
-        from replicate.analysis.junit import Missing
+        from replicate.analysis.junit import Missing, write_junit
 
         lost = [Missing(r.exp.name, r.path.name, f"log missing from {folder}") for r in missing]
         write_junit(args.junit, claims, lost)
     return _tally(claims, args.strict)
-
-
-def write_junit(
-    path: Path, claims: Sequence[tuple[str, str, Claim]], missing: Sequence[Missing]
-) -> None:
-    """--junit: the claims as JUnit XML (``replicate.analysis.junit``), written atomically."""
-    from replicate.analysis.junit import junit_xml
-
-    _writing(path, partial(_write_atomically, text=junit_xml(claims, missing)))
 
 
 def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
@@ -181,16 +161,6 @@ def _tally(claims: list[tuple[str, str, Claim]], strict: bool) -> int:
         if c.passed is False:
             print(f"  {name} s_{features}: {c.line()}")
     return 1 if strict and passed < checked else 0
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    """``text`` into ``path``, through a hidden file renamed over it: never half a page."""
-    hidden = path.with_name(f".{path.name}.partial")
-    try:
-        hidden.write_text(text, encoding="utf-8")
-        os.replace(hidden, path)
-    finally:
-        hidden.unlink(missing_ok=True)
 
 
 def _check_logs(paths: Sequence[Path]) -> None:

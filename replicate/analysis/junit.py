@@ -13,7 +13,11 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+from replicate.analysis.outputs import write_atomically, writing
 
 if TYPE_CHECKING:
     from replicate.analysis.claims.base import Claim
@@ -85,3 +89,10 @@ def junit_xml(claims: Sequence[tuple[str, str, Claim]], missing: Sequence[Missin
         root.set(key, str(value))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def write_junit(
+    path: Path, claims: Sequence[tuple[str, str, Claim]], missing: Sequence[Missing]
+) -> None:
+    """--junit: the document of ``junit_xml`` into ``path``, atomically."""
+    writing(path, partial(write_atomically, text=junit_xml(claims, missing)))

@@ -5,6 +5,8 @@ is one of the logs read, an existing MCAP file (an analysis output never replace
 ours or another tool's; there is no --force for it), a folder (a file for ``plot --out``),
 not a regular file, read-only, under a parent that is a file or not writable, named too
 long for the file system, or given twice; an OS error while checking is that line too.
+Then written through ``writing`` (an OS error one line) and, for a page or a document,
+``write_atomically`` (never half a file).
 """
 
 from __future__ import annotations
@@ -108,3 +110,24 @@ def check_files(outputs: Iterable[tuple[str, Path]], inputs: Sequence[Path] = ()
 def check_folder(path: Path, option: str) -> None:
     """Refuse (``UsageError``) an output folder that cannot be created or written into."""
     _checked(path, option, lambda: _folder_problem(path))
+
+
+def writing(path: Path, write: Callable[[Path], object]) -> None:
+    """``write(path)``, its folder made first; an OS error is one line naming the path
+    (``UsageError``); "wrote PATH" on stdout."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(path)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path} ({exc.strerror}); choose another path") from None
+    print(f"wrote {path}")
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """``text`` into ``path``, through a hidden file renamed over it: never half a page."""
+    hidden = path.with_name(f".{path.name}.partial")
+    try:
+        hidden.write_text(text, encoding="utf-8")
+        os.replace(hidden, path)
+    finally:
+        hidden.unlink(missing_ok=True)
