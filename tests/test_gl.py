@@ -296,6 +296,26 @@ def test_a_fork_falls_back_instead_of_hanging(client):
     os.close(read)
 
 
+def dots_only_gap(renderer, client) -> float:
+    """The largest centroid difference (px) between the whole image and the ``dots_only``
+    one over 20 random poses, asserting that both show the four dots and that the dots-only
+    image is, beyond them, the image of empty space (seen from 10 m back, past the far
+    plane)."""
+    from test_rendering import looking_at_target
+
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(20):
+        fMc = fMo @ looking_at_target(rng)
+        whole, dots = renderer.render(client, fMc), renderer.render(client, fMc, dots_only=True)
+        a, b = detect_dots(whole, 4, 5000), detect_dots(dots, 4, 5000)
+        assert len(a.centroids) == len(b.centroids) == 4
+        worst = max(worst, float(np.abs(a.centroids - b.centroids).max()))
+        empty = renderer.render(client, fMc @ pose([0.0, 0.0, -10.0], [0.0, 0.0, 0.0]))
+        assert np.count_nonzero(dots == empty) > 0.9 * dots.size  # the plate is not drawn
+    return worst
+
+
 @needs_gl
 @pytest.mark.parametrize("kind", ["gl", "tiny"])
 def test_dots_only_draws_what_the_detector_reads(client, kind):
@@ -305,22 +325,12 @@ def test_dots_only_draws_what_the_detector_reads(client, kind):
     plate's, and a coverage sample on a disc's rim may fall the other way. One of a pixel's
     16 samples (2x, 4x MSAA) on the rim of a disc of radius r = 6 px moves its centroid by
     about (1/16) r / (pi r^2) = 0.003 px: the bound is three such flips on one disc."""
-    from test_rendering import looking_at_target
-
     from replicate.rendering.perspective import PerspectiveRenderer
 
     renderer = (
         gl_module.GLRenderer(PERSPECTIVE) if kind == "gl" else PerspectiveRenderer(PERSPECTIVE)
     )
-    rng = np.random.default_rng(5)
-    worst = 0.0
-    for _ in range(20):
-        fMc = fMo @ looking_at_target(rng)
-        whole, dots = renderer.render(client, fMc), renderer.render(client, fMc, dots_only=True)
-        a, b = detect_dots(whole, 4, 5000), detect_dots(dots, 4, 5000)
-        assert len(a.centroids) == len(b.centroids) == 4
-        worst = max(worst, float(np.abs(a.centroids - b.centroids).max()))
-        assert np.count_nonzero(dots == 255) > 0.9 * dots.size  # the plate is not drawn
+    worst = dots_only_gap(renderer, client)
     print(f"{kind}: dots_only against the whole image, largest centroid difference {worst:.2g} px")
     assert worst < 0.01
 
@@ -334,20 +344,9 @@ def test_dots_only_through_the_cube_map_draws_what_the_detector_reads(client, le
     within the bound above, and the rest is the image of empty space."""
     from dataclasses import replace
 
-    from test_rendering import looking_at_target
-
     camera = FISHEYE if lens == "fisheye" else replace(PERSPECTIVE, k1=-0.05)
     renderer = renderer_for(camera, kind=kind)
     assert isinstance(renderer, FisheyeRenderer)
-    rng = np.random.default_rng(5)
-    worst = 0.0
-    for _ in range(20):
-        fMc = fMo @ looking_at_target(rng)
-        whole, dots = renderer.render(client, fMc), renderer.render(client, fMc, dots_only=True)
-        a, b = detect_dots(whole, 4, 5000), detect_dots(dots, 4, 5000)
-        assert len(a.centroids) == len(b.centroids) == 4
-        worst = max(worst, float(np.abs(a.centroids - b.centroids).max()))
-        empty = renderer.render(client, fMc @ pose([0.0, 0.0, -10.0], [0.0, 0.0, 0.0]))
-        assert np.count_nonzero(dots == empty) > 0.9 * dots.size  # the plate is not drawn
+    worst = dots_only_gap(renderer, client)
     print(f"{lens} {kind}: dots_only against the whole image, largest difference {worst:.2g} px")
     assert worst < 0.01
